@@ -1,0 +1,36 @@
+# Two commands do all set-up on a fresh machine: `make demo` and `make test`.
+# Without a ROS install the ROS 2 Jazzy wheels come from PyPI; with one sourced
+# (ROS_DISTRO set) the venv sees the system rclpy instead.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-$(if $(ROS_DISTRO),system-ros,ros-wheels)
+
+# DDS discovery stays on this machine: never start a node without it.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: all demo test bench clean
+
+all: test
+
+$(STAMP): setup.py package.xml requirements-ros.txt
+	@test -x $(PY) || $(PYTHON) -m venv $(if $(ROS_DISTRO),--system-site-packages) $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	@if [ -z "$$ROS_DISTRO" ]; then $(PY) -m pip install --quiet -r requirements-ros.txt; \
+	else echo "ROS_DISTRO=$$ROS_DISTRO: using the system rclpy"; fi
+	@touch $@
+
+demo: $(STAMP)
+	$(VENV)/bin/arm-model-demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) bench/model.py
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info .pytest_cache

@@ -1,0 +1,36 @@
+"""ament_python package arm_motion: ``colcon build`` on ROS 2 Jazzy, or ``pip install -e .``."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "arm_motion"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["arm_model*", "arm_planner*", "arm_control*", "arm_sim*",
+                                    "arm_motion*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    python_requires=">=3.10",
+    install_requires=["numpy", "scipy", "PyYAML", "numba"],
+    extras_require={
+        "test": ["pytest", "pytest-timeout", "hypothesis"],
+        "bench": ["pin"],
+    },
+    zip_safe=True,
+    maintainer="arm_motion maintainers",
+    maintainer_email="arm-motion@example.com",
+    description="Planning, CTC and PD+G control, and Lagrangian simulation of a six-joint arm",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "arm-model-demo = arm_model.demo:main",
+        ],
+    },
+)
