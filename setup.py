@@ -31,6 +31,11 @@ setup(
     entry_points={
         "console_scripts": [
             "arm-model-demo = arm_model.demo:main",
+            "simulator = arm_sim.node:main",
+            "controller = arm_control.node:main",
+            "planner = arm_planner.node:main",
+            "recorder = arm_motion.recorder:main",
+            "arm-motion = arm_motion.cli:main",
         ],
     },
 )

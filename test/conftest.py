@@ -23,3 +23,40 @@ def friction_robot():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture
+def ros_domain():
+    """A fresh ROS_DOMAIN_ID for one test, with discovery on localhost only."""
+    from arm_motion.processes import fresh_domain_id
+    return fresh_domain_id()
+
+
+@pytest.fixture
+def launch(tmp_path, ros_domain):
+    """Start suite executables on the test's domain; every one is ended by PID afterwards.
+
+    ``launch("simulator", parameters={...}, params_file=...)`` returns a NodeProcess.
+    """
+    from arm_motion.processes import NodeProcess, command, ros_environment
+    started = []
+
+    def start(executable, parameters=None, params_file=None, name=None, args=None):
+        proc = NodeProcess(name or executable, command(executable, parameters, params_file, args),
+                           ros_environment(ros_domain), tmp_path / "logs")
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        proc.stop(interrupt_timeout=3.0, terminate_timeout=2.0)
+
+
+@pytest.fixture
+def ros_context(ros_domain):
+    """An rclpy context of the test process itself, on the test's domain."""
+    rclpy = pytest.importorskip("rclpy")
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    yield context
+    context.try_shutdown()
