@@ -1,0 +1,659 @@
+"""Reading the suite's rosbag2 bags (MCAP storage) into numpy arrays, and recovering killed ones.
+
+ROS-free: messages are decoded with the ``rosbags`` library and its ROS 2 Jazzy type store, so
+the metrics, the plots and the tests work on a machine without rclpy.
+
+Times are seconds. ``stamp`` arrays are the message header stamps (simulation time for the
+suite); ``receive_time`` arrays are the bag timestamps (when the recorder received the message,
+its node clock). Integer nanosecond stamps (``stamp_ns``) are kept beside the float seconds so
+that topics are joined exactly, never by comparing floats.
+
+A recorder killed by SIGKILL leaves an MCAP file without its summary and footer and no
+``metadata.yaml``; ``rosbags`` refuses such a bag. ``recover_bag`` rebuilds a readable bag from
+the complete records at the start of that file (see its docstring); also from the shell:
+``python -m arm_motion.bag recover BAG_DIR``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import struct
+import sys
+import tempfile
+from binascii import crc32
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+PATH = "nav_msgs/msg/Path"
+CLOCK = "rosgraph_msgs/msg/Clock"
+STRING = "std_msgs/msg/String"
+DECODED_TYPES = (JOINT_STATE, FLOAT64_MULTI_ARRAY, JOINT_TRAJECTORY, PATH, CLOCK, STRING)
+
+# QoS kinds of the suite's publishers: "reliable" (volatile), "latched" (reliable, transient
+# local: a late subscriber still gets the last message), "clock" (best effort, as rclcpp's
+# ClockQoS and rclpy's time source).
+RELIABLE, LATCHED, CLOCK_QOS = "reliable", "latched", "clock"
+
+# Every topic of the suite: name -> (type, QoS kind). The recorder's default list.
+SUITE_TOPICS: dict[str, tuple[str, str]] = {
+    "/joint_states": (JOINT_STATE, RELIABLE),
+    "/clock": (CLOCK, CLOCK_QOS),
+    "/effort_controller/commands": (FLOAT64_MULTI_ARRAY, RELIABLE),
+    "/arm_controller/joint_trajectory": (JOINT_TRAJECTORY, LATCHED),
+    "/arm_controller/controller_state/reference": (JOINT_STATE, RELIABLE),
+    "/arm_controller/controller_state/error": (JOINT_STATE, RELIABLE),
+    "/arm_controller/controller_state/output": (JOINT_STATE, RELIABLE),
+    "/arm_planner/planned_path": (PATH, LATCHED),
+    "/robot_description": (STRING, LATCHED),
+}
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be read or recovered; the message names the bag and the topic or field."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Arrays per message type
+
+
+@dataclass(frozen=True)
+class JointStateSeries:
+    """sensor_msgs/JointState messages of one topic, N messages of n joints.
+
+    stamp: (N,) s, header stamps; stamp_ns: (N,) int64 ns, the same exactly.
+    receive_time: (N,) s, bag timestamps. names: the n joint names (the same in every message).
+    position: (N, n) rad; velocity: (N, n) rad/s; effort: (N, n) N m (the suite puts other
+    quantities in these fields on some topics, e.g. qdd_d in rad/s^2 on the reference's effort).
+    A field a message leaves empty is NaN in its row.
+    """
+
+    stamp: np.ndarray
+    stamp_ns: np.ndarray
+    receive_time: np.ndarray
+    names: list[str]
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.stamp)
+
+
+@dataclass(frozen=True)
+class ArraySeries:
+    """std_msgs/Float64MultiArray messages of one topic: receive_time (N,) s, data (N, m)."""
+
+    receive_time: np.ndarray
+    data: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.receive_time)
+
+
+@dataclass(frozen=True)
+class ClockSeries:
+    """rosgraph_msgs/Clock messages: receive_time (N,) s, clock (N,) s, clock_ns (N,) int64."""
+
+    receive_time: np.ndarray
+    clock: np.ndarray
+    clock_ns: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.clock)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One trajectory_msgs/JointTrajectory message of P points for n joints.
+
+    stamp: s, absolute time of the trajectory's time zero (0 means "start on receipt").
+    time_from_start: (P,) s. positions (P, n) rad, velocities (P, n) rad/s,
+    accelerations (P, n) rad/s^2; a field the points leave empty is NaN.
+    """
+
+    stamp: float
+    receive_time: float
+    joint_names: list[str]
+    time_from_start: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """One nav_msgs/Path message of P poses.
+
+    stamp: s; frame_id: the frame the poses are in (the base frame for the suite).
+    pose_stamp: (P,) s, the stamp of each pose. position: (P, 3) m.
+    orientation: (P, 4) unit quaternions (x, y, z, w).
+    """
+
+    stamp: float
+    receive_time: float
+    frame_id: str
+    pose_stamp: np.ndarray
+    position: np.ndarray
+    orientation: np.ndarray
+
+
+@dataclass(frozen=True)
+class Bag:
+    """A bag read into arrays: ``bag[topic]`` is the series (or list of messages) of one topic.
+
+    JointState -> JointStateSeries, Float64MultiArray -> ArraySeries, Clock -> ClockSeries,
+    JointTrajectory -> list[Trajectory], Path -> list[PlannedPath], String -> list[str].
+    Topics of other types are counted (``counts``) but not decoded.
+    """
+
+    path: Path
+    types: dict[str, str]
+    counts: dict[str, int]
+    topics: dict[str, object] = field(repr=False)
+
+    def __getitem__(self, topic: str):
+        if topic not in self.topics:
+            known = ", ".join(sorted(self.topics)) or "none"
+            raise BagError(f"{self.path}: no topic {topic} in the bag (topics: {known})")
+        return self.topics[topic]
+
+    def __contains__(self, topic: str) -> bool:
+        return topic in self.topics
+
+
+# ----------------------------------------------------------------------------------------------
+# Writing
+
+
+def offered_qos(kind: str):
+    """The rosbags QoS profile stored for a topic, so that ``ros2 bag play`` offers it again."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    default = QosTime(0, 0)  # 0 = the RMW default (infinite)
+    depth, reliability, durability = {
+        RELIABLE: (10, QosReliability.RELIABLE, QosDurability.VOLATILE),
+        LATCHED: (1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL),
+        CLOCK_QOS: (1, QosReliability.BEST_EFFORT, QosDurability.VOLATILE),
+    }[kind]
+    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, default, default,
+               QosLiveliness.AUTOMATIC, default, False)
+
+
+class BagWriter:
+    """A rosbag2 bag (version 9, MCAP storage) being written with ``rosbags``, flushable.
+
+    ``rosbags``' MCAP writer keeps the current chunk in memory until it reaches 1 MiB and writes
+    the summary, footer and metadata.yaml only on close, so a killed process would lose every
+    message of the open chunk. ``flush`` closes the chunk and flushes the file, so after a kill
+    the file holds every message written before the last flush and ``recover_bag`` rebuilds it.
+    """
+
+    def __init__(self, path: str | Path, topics: dict[str, tuple[str, str]]):
+        """path: bag directory to create (must not exist). topics: name -> (type, QoS kind)."""
+        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+
+        self.path = Path(path)
+        typestore = _typestore()
+        for topic, (msgtype, kind) in topics.items():
+            if msgtype not in typestore.types:
+                raise BagError(f"topic {topic}: unknown message type {msgtype!r} "
+                               f"(expected a ROS 2 Jazzy type such as {JOINT_STATE})")
+            if kind not in (RELIABLE, LATCHED, CLOCK_QOS):
+                raise BagError(f"topic {topic}: unknown QoS kind {kind!r}")
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        try:
+            self._writer.open()
+        except (WriterError, OSError) as exc:
+            raise BagError(f"cannot create the bag: {exc}") from None
+        self.connections = {
+            topic: self._writer.add_connection(topic, msgtype, typestore=typestore,
+                                               offered_qos_profiles=[offered_qos(kind)])
+            for topic, (msgtype, kind) in topics.items()}
+        self.counts = {topic: 0 for topic in topics}
+        self.closed = False
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        """Append one serialized (CDR) message of ``topic`` received at ``timestamp_ns``."""
+        self._writer.write(self.connections[topic], timestamp_ns, data)
+        self.counts[topic] += 1
+
+    def flush(self) -> None:
+        """Put every message written so far in the file (one MCAP chunk per flush)."""
+        storage = self._writer.storage
+        # rosbags has no public flush: McapWriter.close_chunk is the step its close() takes.
+        if storage is not None and storage.chunk.msgs:
+            storage.close_chunk()
+            storage.bio.flush()
+
+    def close(self) -> None:
+        """Write the MCAP summary and footer and metadata.yaml; idempotent."""
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _stamp_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _rows(values: list, n: int, where: str) -> np.ndarray:
+    """(N, n) array of per-message vectors; an empty vector is a NaN row, another length an error."""
+    out = np.full((len(values), n), np.nan)
+    for k, value in enumerate(values):
+        if len(value) == n:
+            out[k] = value
+        elif len(value):
+            raise BagError(f"{where}[{k}]: expected {n} values (one per joint) or none, "
+                           f"got {len(value)}")
+    return out
+
+
+def _joint_states(messages: list, where: str) -> JointStateSeries:
+    names = list(messages[0][1].name) if messages else []
+    for k, (_, msg) in enumerate(messages):
+        if list(msg.name) != names:
+            raise BagError(f"{where}: message {k}: joint names {list(msg.name)} differ from the "
+                           f"first message's {names}")
+    stamp_ns = np.array([_stamp_ns(m.header.stamp) for _, m in messages], dtype=np.int64)
+    n = len(names)
+    return JointStateSeries(
+        stamp=stamp_ns * 1e-9, stamp_ns=stamp_ns,
+        receive_time=np.array([t for t, _ in messages], dtype=float) * 1e-9, names=names,
+        position=_rows([m.position for _, m in messages], n, f"{where}: position"),
+        velocity=_rows([m.velocity for _, m in messages], n, f"{where}: velocity"),
+        effort=_rows([m.effort for _, m in messages], n, f"{where}: effort"))
+
+
+def _arrays(messages: list, where: str) -> ArraySeries:
+    width = len(messages[0][1].data) if messages else 0
+    return ArraySeries(receive_time=np.array([t for t, _ in messages], dtype=float) * 1e-9,
+                       data=_rows([m.data for _, m in messages], width, f"{where}: data"))
+
+
+def _clock(messages: list) -> ClockSeries:
+    clock_ns = np.array([_stamp_ns(m.clock) for _, m in messages], dtype=np.int64)
+    return ClockSeries(receive_time=np.array([t for t, _ in messages], dtype=float) * 1e-9,
+                       clock=clock_ns * 1e-9, clock_ns=clock_ns)
+
+
+def _trajectory(receive_ns: int, msg, where: str) -> Trajectory:
+    n = len(msg.joint_names)
+    points = msg.points
+    return Trajectory(
+        stamp=_stamp_ns(msg.header.stamp) * 1e-9, receive_time=receive_ns * 1e-9,
+        joint_names=list(msg.joint_names),
+        time_from_start=np.array([_stamp_ns(p.time_from_start) * 1e-9 for p in points]),
+        positions=_rows([p.positions for p in points], n, f"{where}: points.positions"),
+        velocities=_rows([p.velocities for p in points], n, f"{where}: points.velocities"),
+        accelerations=_rows([p.accelerations for p in points], n,
+                            f"{where}: points.accelerations"))
+
+
+def _path(receive_ns: int, msg) -> PlannedPath:
+    poses = msg.poses
+    return PlannedPath(
+        stamp=_stamp_ns(msg.header.stamp) * 1e-9, receive_time=receive_ns * 1e-9,
+        frame_id=msg.header.frame_id,
+        pose_stamp=np.array([_stamp_ns(p.header.stamp) * 1e-9 for p in poses]),
+        position=np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                           for p in poses]).reshape(-1, 3),
+        orientation=np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                               p.pose.orientation.w] for p in poses]).reshape(-1, 4))
+
+
+def _decode(msgtype: str, messages: list, where: str):
+    if msgtype == JOINT_STATE:
+        return _joint_states(messages, where)
+    if msgtype == FLOAT64_MULTI_ARRAY:
+        return _arrays(messages, where)
+    if msgtype == CLOCK:
+        return _clock(messages)
+    if msgtype == JOINT_TRAJECTORY:
+        return [_trajectory(t, m, f"{where}: message {k}") for k, (t, m) in enumerate(messages)]
+    if msgtype == PATH:
+        return [_path(t, m) for t, m in messages]
+    if msgtype == STRING:
+        return [m.data for _, m in messages]
+    raise AssertionError(msgtype)  # callers pass DECODED_TYPES only
+
+
+def read_bag(path: str | Path, topics: list[str] | None = None) -> Bag:
+    """Read a rosbag2 bag directory (or its .mcap file) into arrays per topic.
+
+    topics: only these topics (default: all). Raises BagError naming the bag when it is missing,
+    unreadable or was never closed (then pointing to ``recover_bag``).
+    """
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    path = Path(path)
+    if path.suffix == ".mcap" and path.is_file():
+        path = path.parent
+    if not path.is_dir():
+        raise BagError(f"{path}: no such bag directory")
+    if not (path / "metadata.yaml").is_file():
+        hint = (" - the recorder was not closed (killed?); rebuild it with "
+                f"'python -m arm_motion.bag recover {path}'" if any(path.glob("*.mcap")) else "")
+        raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml){hint}")
+    typestore = _typestore()
+    try:
+        with Reader(path) as reader:
+            connections = [c for c in reader.connections
+                           if topics is None or c.topic in topics]
+            types = {c.topic: c.msgtype for c in connections}
+            raw: dict[str, list] = {topic: [] for topic in types}
+            for connection, timestamp, data in reader.messages(connections=connections):
+                raw[connection.topic].append((timestamp, data))
+    except ReaderError as exc:
+        raise BagError(f"{path}: cannot read the bag ({exc})") from None
+    missing = sorted(set(topics or []) - set(types))
+    if missing:
+        raise BagError(f"{path}: topic {missing[0]} is not in the bag "
+                       f"(topics: {', '.join(sorted(types)) or 'none'})")
+    decoded = {}
+    for topic, msgtype in types.items():
+        if msgtype in DECODED_TYPES:
+            messages = [(t, typestore.deserialize_cdr(data, msgtype)) for t, data in raw[topic]]
+            decoded[topic] = _decode(msgtype, messages, f"{path}: {topic}")
+    return Bag(path=path, types=types, counts={t: len(m) for t, m in raw.items()},
+               topics=decoded)
+
+
+# ----------------------------------------------------------------------------------------------
+# Joining state and reference
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """State and reference of one run at the samples where both exist, N samples of n joints.
+
+    t: (N,) s, sim time. q: (N, n) rad, qd: (N, n) rad/s, tau: (N, n) N m applied torque (all
+    from /joint_states). q_d: (N, n) rad, qd_d: (N, n) rad/s, qdd_d: (N, n) rad/s^2 (from the
+    controller's reference).
+    """
+
+    t: np.ndarray
+    joint_names: list[str]
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    qdd_d: np.ndarray
+
+
+STATE_TOPIC = "/joint_states"
+REFERENCE_TOPIC = "/arm_controller/controller_state/reference"
+PATH_TOPIC = "/arm_planner/planned_path"
+
+
+def _reorder(series: JointStateSeries, names: list[str], where: str) -> JointStateSeries:
+    if series.names == names:
+        return series
+    if sorted(series.names) != sorted(names):
+        raise BagError(f"{where}: joint names {series.names} are not those of "
+                       f"{STATE_TOPIC} {names}")
+    index = [series.names.index(name) for name in names]
+    return JointStateSeries(series.stamp, series.stamp_ns, series.receive_time, list(names),
+                            series.position[:, index], series.velocity[:, index],
+                            series.effort[:, index])
+
+
+def join_tracking(bag: Bag, state_topic: str = STATE_TOPIC,
+                  reference_topic: str = REFERENCE_TOPIC) -> Tracking:
+    """Join the state and the reference by identical header stamps (integer ns).
+
+    Both are stamped with the simulation time of the state they belong to, so a sample is kept
+    where both topics have that stamp; a stamp repeated on one topic keeps its last message.
+    Raises BagError when nothing joins.
+    """
+    state, reference = bag[state_topic], bag[reference_topic]
+    if not isinstance(state, JointStateSeries) or not isinstance(reference, JointStateSeries):
+        raise BagError(f"{bag.path}: {state_topic} and {reference_topic} must be "
+                       f"sensor_msgs/msg/JointState")
+    reference = _reorder(reference, state.names, f"{bag.path}: {reference_topic}")
+    # np.unique keeps the first of equal stamps: reverse so the last message wins.
+    s_stamps, s_rev = np.unique(state.stamp_ns[::-1], return_index=True)
+    r_stamps, r_rev = np.unique(reference.stamp_ns[::-1], return_index=True)
+    common, s_pos, r_pos = np.intersect1d(s_stamps, r_stamps, return_indices=True)
+    if common.size == 0:
+        raise BagError(f"{bag.path}: no message of {state_topic} ({len(state)}) has the stamp of "
+                       f"a message of {reference_topic} ({len(reference)})")
+    si = len(state) - 1 - s_rev[s_pos]
+    ri = len(reference) - 1 - r_rev[r_pos]
+    return Tracking(t=common * 1e-9, joint_names=list(state.names),
+                    q=state.position[si], qd=state.velocity[si], tau=state.effort[si],
+                    q_d=reference.position[ri], qd_d=reference.velocity[ri],
+                    qdd_d=reference.effort[ri])
+
+
+def planned_positions(bag: Bag, topic: str = PATH_TOPIC) -> np.ndarray | None:
+    """(P, 3) m, the last planned end-effector path of the bag, None if none was recorded."""
+    if topic not in bag or not bag[topic]:
+        return None
+    return bag[topic][-1].position
+
+
+# ----------------------------------------------------------------------------------------------
+# Recovery of a bag whose recorder was killed
+
+_MAGIC = b"\x89MCAP0\r\n"
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_DATA_END = 0x0F
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """What ``recover_bag`` did: messages per topic kept, bytes of the torn tail discarded."""
+
+    path: Path
+    recovered: bool
+    counts: dict[str, int]
+    discarded_bytes: int
+    original: Path | None
+
+
+class _Truncated(Exception):
+    pass
+
+
+def _take(buf: memoryview, pos: int, size: int) -> tuple[memoryview, int]:
+    if pos + size > len(buf):
+        raise _Truncated
+    return buf[pos:pos + size], pos + size
+
+
+def _u(buf: memoryview, pos: int, fmt: str) -> tuple[int, int]:
+    chunk, pos = _take(buf, pos, struct.calcsize(fmt))
+    return struct.unpack(fmt, chunk)[0], pos
+
+
+def _string(buf: memoryview, pos: int) -> tuple[str, int]:
+    size, pos = _u(buf, pos, "<I")
+    chunk, pos = _take(buf, pos, size)
+    return bytes(chunk).decode(), pos
+
+
+def _scan_records(buf: memoryview, schemas: dict, channels: dict, messages: list,
+                  top_level: bool) -> int:
+    """Parse MCAP records of ``buf`` (MCAP spec: opcode u8, length u64, body).
+
+    Returns the end of the last complete record; stops at the first incomplete one.
+    """
+    from rosbags.rosbag2.metadata import parse_qos
+
+    pos = good = 0
+    while pos < len(buf):
+        try:
+            op, pos = _u(buf, pos, "<B")
+            size, pos = _u(buf, pos, "<Q")
+            body, pos = _take(buf, pos, size)
+        except _Truncated:
+            break
+        if op == _OP_SCHEMA:
+            sid, p = _u(body, 0, "<H")
+            name, p = _string(body, p)
+            encoding, p = _string(body, p)
+            data, p = _string(body, p)
+            schemas[sid] = (name, encoding, data)
+        elif op == _OP_CHANNEL:
+            cid, p = _u(body, 0, "<H")
+            sid, p = _u(body, p, "<H")
+            topic, p = _string(body, p)
+            encoding, p = _string(body, p)
+            length, p = _u(body, p, "<I")
+            meta, qos = body[p:p + length], []
+            q = 0
+            while q < len(meta):
+                key, q = _string(meta, q)
+                value, q = _string(meta, q)
+                if key == "offered_qos_profiles":
+                    qos = parse_qos(value)
+            channels[cid] = (topic, sid, encoding, qos)
+        elif op == _OP_MESSAGE:
+            cid, log_time = struct.unpack_from("<H", body, 0)[0], struct.unpack_from("<Q", body, 6)[0]
+            messages.append((cid, log_time, bytes(body[22:])))
+        elif op == _OP_CHUNK and top_level:
+            _, _, uncompressed, crc = struct.unpack_from("<QQQI", body, 0)
+            compression, p = _string(body, 28)
+            length, p = _u(body, p, "<Q")
+            records, _ = _take(body, p, length)
+            if compression:
+                # The recorder never compresses; a compressed chunk comes from elsewhere.
+                raise BagError(f"chunk compression {compression!r} is not supported by recovery")
+            if crc and crc != crc32(records):
+                break  # a torn chunk: everything before it is good
+            _scan_records(records, schemas, channels, messages, top_level=False)
+        elif op in (_OP_FOOTER, _OP_DATA_END) and top_level:
+            good = pos
+            break
+        good = pos
+    return good
+
+
+def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
+    """Rebuild a readable bag from the MCAP file of a recorder that was killed.
+
+    The recorder closes its MCAP chunk and flushes the file every ``flush_period``; on SIGKILL
+    the file ends after the last flushed chunk (possibly in a torn record) and has no summary,
+    footer or metadata.yaml. This scans the file's records from the start, keeps every complete
+    chunk (schemas, channels, messages), drops the torn tail, and writes a new bag with the same
+    topics, types and QoS in the same directory with ``rosbags``; the truncated file is kept as
+    ``<name>.mcap.truncated`` unless keep_original is False. A bag that was closed is left as is
+    (``recovered`` False). Raises BagError naming the bag when there is nothing to recover from.
+    """
+    from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+
+    path = Path(path)
+    if path.suffix == ".mcap" and path.is_file():
+        path = path.parent
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else []
+    if not files:
+        raise BagError(f"{path}: no .mcap file to recover")
+    if len(files) > 1:
+        raise BagError(f"{path}: {len(files)} .mcap files; recovery handles one")
+    source = files[0]
+    if (path / "metadata.yaml").is_file():
+        try:
+            with Reader(path) as reader:
+                counts = {c.topic: c.msgcount for c in reader.connections}
+            return Recovery(path, False, counts, 0, None)
+        except ReaderError:
+            pass  # metadata present but storage torn: rebuild below
+    data = memoryview(source.read_bytes())
+    if len(data) < len(_MAGIC):
+        raise BagError(f"{source}: the file is empty: nothing was flushed before the recorder "
+                       f"stopped")
+    if bytes(data[:8]) != _MAGIC:
+        raise BagError(f"{source}: not an MCAP file (bad magic)")
+    schemas: dict = {}
+    channels: dict = {}
+    messages: list = []
+    try:
+        good = 8 + _scan_records(data[8:], schemas, channels, messages, top_level=True)
+    except struct.error as exc:
+        raise BagError(f"{source}: malformed MCAP record ({exc})") from None
+    typestore = _typestore()
+    temp = Path(tempfile.mkdtemp(prefix=f".{path.name}.recover-", dir=path.parent))
+    try:
+        rebuilt = temp / path.name
+        connections = {}
+        with Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            for cid, (topic, sid, encoding, qos) in sorted(channels.items()):
+                msgtype = schemas[sid][0] if sid in schemas else None
+                if msgtype not in typestore.types:
+                    raise BagError(f"{source}: topic {topic}: type {msgtype} is not a ROS 2 "
+                                   f"Jazzy type known to rosbags; cannot rebuild it")
+                connections[cid] = writer.add_connection(
+                    topic, msgtype, typestore=typestore, serialization_format=encoding,
+                    offered_qos_profiles=qos)
+            counts = {topic: 0 for topic, *_ in channels.values()}
+            for cid, log_time, payload in messages:
+                if cid in connections:
+                    writer.write(connections[cid], log_time, payload)
+                    counts[connections[cid].topic] += 1
+        target = path / f"{path.name}.mcap"
+        original = None
+        if keep_original:
+            original = source.with_name(source.name + ".truncated")
+            os.replace(source, original)
+        elif source != target:
+            source.unlink()
+        os.replace(rebuilt / f"{path.name}.mcap", target)
+        os.replace(rebuilt / "metadata.yaml", path / "metadata.yaml")
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+    return Recovery(path, True, counts, len(data) - good, original)
+
+
+# ----------------------------------------------------------------------------------------------
+# Command line: python -m arm_motion.bag info|recover BAG
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m arm_motion.bag",
+                                     description="Inspect or recover a suite bag.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("info", help="topics, types and message counts").add_argument("bag")
+    rec = sub.add_parser("recover", help="rebuild a bag whose recorder was killed")
+    rec.add_argument("bag")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "recover":
+            result = recover_bag(args.bag)
+            if not result.recovered:
+                print(f"{result.path}: already a closed bag, nothing to do")
+            else:
+                print(f"{result.path}: recovered {sum(result.counts.values())} messages, "
+                      f"discarded a torn tail of {result.discarded_bytes} bytes")
+            counts = result.counts
+        else:
+            bag = read_bag(args.bag)
+            counts = bag.counts
+            for topic in sorted(counts):
+                print(f"{topic}  {bag.types[topic]}  {counts[topic]}")
+            return 0
+        for topic in sorted(counts):
+            print(f"  {topic}: {counts[topic]}")
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""Recorder node ``arm_recorder``: the suite's topics into a rosbag2 bag (MCAP, via ``rosbags``).
+
+Parameters:
+  topics (string[]): topics to record, default every topic of the suite (``bag.SUITE_TOPICS``).
+      A topic outside the suite is given as ``name:type``, e.g. ``/tf:tf2_msgs/msg/TFMessage``
+      (recorded with reliable, volatile QoS).
+  output (string): bag directory to create; it must not exist.
+  flush_period (double, s): the bag file is flushed this often, so a SIGKILL loses at most the
+      messages of the last period (rebuild the bag with ``python -m arm_motion.bag recover``).
+
+Messages are taken serialized (raw CDR) and written as received, stamped with the node's clock
+(``use_sim_time`` as usual). SIGINT or SIGTERM closes the bag and exits 0.
+"""
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import time
+from datetime import datetime
+from functools import partial
+
+from arm_motion.bag import (CLOCK_QOS, LATCHED, RELIABLE, SUITE_TOPICS, BagError, BagWriter)
+
+NODE_NAME = "arm_recorder"
+# Subscription history: deep, so that a burst (a lockstep simulator runs faster than real time)
+# waits in the queue instead of being overwritten before the callback takes it.
+_HISTORY_DEPTH = 1000
+# After SIGINT/SIGTERM, keep taking queued messages until none came for this long (bounded).
+_DRAIN_QUIET_S = 0.1
+_DRAIN_MAX_S = 1.0
+
+
+def parse_topics(entries: list[str]) -> dict[str, tuple[str, str]]:
+    """``topics`` parameter -> {name: (type, QoS kind)}; raises BagError naming a bad entry."""
+    topics = {}
+    for entry in entries:
+        name, _, msgtype = entry.partition(":")
+        if not name.startswith("/"):
+            raise BagError(f"parameter topics: {entry!r}: expected an absolute topic name "
+                           f"('/name' or '/name:pkg/msg/Type')")
+        if msgtype:
+            topics[name] = (msgtype, SUITE_TOPICS.get(name, (None, RELIABLE))[1])
+        elif name in SUITE_TOPICS:
+            topics[name] = SUITE_TOPICS[name]
+        else:
+            raise BagError(f"parameter topics: {name} is not a topic of the suite "
+                           f"({', '.join(SUITE_TOPICS)}); give its type as '{name}:pkg/msg/Type'")
+    return topics
+
+
+def _message_class(msgtype: str):
+    package, kind, name = msgtype.split("/")
+    try:
+        return getattr(importlib.import_module(f"{package}.{kind}"), name)
+    except (ImportError, AttributeError):
+        raise BagError(f"message type {msgtype}: no Python module {package}.{kind} with {name} "
+                       f"(is the package installed?)") from None
+
+
+def _qos(kind: str):
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+    reliability = ReliabilityPolicy.BEST_EFFORT if kind == CLOCK_QOS else ReliabilityPolicy.RELIABLE
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if kind == LATCHED
+                  else DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_HISTORY_DEPTH,
+                      reliability=reliability, durability=durability)
+
+
+def _make_node(context=None):
+    from rclpy.node import Node
+
+    class Recorder(Node):
+        """Subscribes raw to each topic and appends every message to the bag."""
+
+        def __init__(self):
+            super().__init__(NODE_NAME, context=context)
+            entries = self.declare_parameter("topics", list(SUITE_TOPICS)).value
+            output = self.declare_parameter("output", "").value
+            self.flush_period = float(self.declare_parameter("flush_period", 0.5).value)
+            if not self.flush_period > 0.0:
+                raise BagError(f"parameter flush_period: expected a positive number of seconds, "
+                               f"got {self.flush_period}")
+            if not output:
+                output = f"bag-{datetime.now():%Y%m%d-%H%M%S}"
+            topics = parse_topics(list(entries))
+            classes = {name: _message_class(msgtype) for name, (msgtype, _) in topics.items()}
+            self.bag = BagWriter(output, topics)
+            for name, (_, kind) in topics.items():
+                self.create_subscription(classes[name], name, partial(self._on_message, name),
+                                         _qos(kind), raw=True)
+            self.get_logger().info(f"recording {len(topics)} topics to {self.bag.path} "
+                                   f"(flush every {self.flush_period} s)")
+
+        def _on_message(self, topic: str, data: bytes) -> None:
+            self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+
+        def total(self) -> int:
+            return sum(self.bag.counts.values())
+
+        def close(self) -> None:
+            self.bag.close()
+            counts = ", ".join(f"{t} {c}" for t, c in self.bag.counts.items())
+            self.get_logger().info(f"closed {self.bag.path}: {self.total()} messages ({counts})")
+
+    return Recorder()
+
+
+def main(args=None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    # Our own handlers: a signal only sets a flag, so the loop below closes the bag itself
+    # (rclpy's handlers would shut the context down under our feet).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stopping = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda number, _frame: stopping.append(number))
+    try:
+        node = _make_node()
+    except BagError as exc:
+        print(f"[{NODE_NAME}] error: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    next_flush = time.monotonic() + node.flush_period
+    try:
+        while not stopping and rclpy.ok():
+            # Short waits: Python runs the signal handler only between them.
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() >= next_flush:
+                node.bag.flush()
+                next_flush = time.monotonic() + node.flush_period
+        # Take what the middleware already delivered before closing.
+        deadline, quiet_since, seen = time.monotonic() + _DRAIN_MAX_S, time.monotonic(), -1
+        while time.monotonic() < deadline and time.monotonic() - quiet_since < _DRAIN_QUIET_S:
+            executor.spin_once(timeout_sec=0.01)
+            if node.total() != seen:
+                seen, quiet_since = node.total(), time.monotonic()
+    finally:
+        node.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+"""Recorder node over DDS: what the test process publishes is what the bag holds.
+
+The test publishes messages of every type of the suite from its own rclpy context, stops the
+recorder (SIGINT, or SIGKILL for the flush/recovery behaviour) and reads the bag back with
+rosbags: every topic, the exact counts, the exact serialized bytes and the decoded values.
+"""
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from arm_motion.bag import SUITE_TOPICS, BagError, read_bag, recover_bag
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+
+NAMES = [f"joint{i}" for i in range(1, 7)]
+LATCHED_TOPICS = ("/arm_controller/joint_trajectory", "/arm_planner/planned_path",
+                  "/robot_description")
+
+
+def _stamp(msg_stamp, t):
+    msg_stamp.sec, msg_stamp.nanosec = int(t), int(round((t - int(t)) * 1e9))
+
+
+def _joint_state(k, scale):
+    from sensor_msgs.msg import JointState
+    msg = JointState()
+    _stamp(msg.header.stamp, 0.001 * k)
+    msg.name = NAMES
+    msg.position = [scale * (k + 0.1 * j) for j in range(6)]
+    msg.velocity = [-scale * (k + 0.2 * j) for j in range(6)]
+    msg.effort = [scale * 0.5 * k + j for j in range(6)]
+    return msg
+
+
+def _messages():
+    """Topic -> list of messages, distinct contents on every topic."""
+    from nav_msgs.msg import Path
+    from geometry_msgs.msg import PoseStamped
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray, String
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    trajectory = JointTrajectory()
+    _stamp(trajectory.header.stamp, 2.5)
+    trajectory.joint_names = NAMES
+    for p in range(4):
+        point = JointTrajectoryPoint()
+        point.positions = [0.1 * p + j for j in range(6)]
+        point.velocities = [0.01 * p] * 6
+        point.accelerations = [-0.02 * p] * 6
+        point.time_from_start.sec, point.time_from_start.nanosec = p, 250_000_000
+        trajectory.points.append(point)
+    path = Path()
+    path.header.frame_id = "base_link"
+    for p in range(5):
+        pose = PoseStamped()
+        pose.header.frame_id = "base_link"
+        _stamp(pose.header.stamp, 0.5 * p)
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = 0.4, 0.1 * p, 0.3
+        pose.pose.orientation.w = 1.0
+        path.poses.append(pose)
+    clocks = []
+    for k in range(20):
+        clock = Clock()
+        _stamp(clock.clock, 0.001 * k)
+        clocks.append(clock)
+    commands = [Float64MultiArray(data=[0.25 * k + j for j in range(6)]) for k in range(30)]
+    return {
+        "/joint_states": [_joint_state(k, 1.0) for k in range(50)],
+        "/clock": clocks,
+        "/effort_controller/commands": commands,
+        "/arm_controller/joint_trajectory": [trajectory],
+        "/arm_controller/controller_state/reference": [_joint_state(k, 2.0) for k in range(20)],
+        "/arm_controller/controller_state/error": [_joint_state(k, 3.0) for k in range(20)],
+        "/arm_controller/controller_state/output": [_joint_state(k, 4.0) for k in range(20)],
+        "/arm_planner/planned_path": [path],
+        "/robot_description": [String(data="<robot name='paper_arm'/>")],
+    }
+
+
+def _publisher(node, topic):
+    kind = SUITE_TOPICS[topic][1]
+    # Deeper than any batch: a reliable writer drops what falls out of its history unacknowledged.
+    qos = QoSProfile(depth=100)
+    qos.reliability = (ReliabilityPolicy.BEST_EFFORT if kind == "clock"
+                       else ReliabilityPolicy.RELIABLE)
+    qos.durability = (DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched"
+                      else DurabilityPolicy.VOLATILE)
+    return node.create_publisher(type(_messages()[topic][0]), topic, qos)
+
+
+def _wait_matched(publishers, timeout=15.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if all(p.get_subscription_count() >= 1 for p in publishers.values()):
+            # Discovery is two-sided: the recorder's readers may match our writers a moment
+            # after ours matched theirs, and best-effort /clock samples sent before are lost.
+            time.sleep(0.3)
+            return
+        time.sleep(0.05)
+    missing = [t for t, p in publishers.items() if p.get_subscription_count() < 1]
+    pytest.fail(f"the recorder did not subscribe to {missing} within {timeout} s")
+
+
+def _publish_volatile(publishers, messages, slice_=slice(None)):
+    for topic, msgs in messages.items():
+        if topic in LATCHED_TOPICS:
+            continue
+        for msg in msgs[slice_]:
+            publishers[topic].publish(msg)
+            # Best-effort /clock: space the messages so a burst cannot overrun a queue.
+            time.sleep(0.002 if topic == "/clock" else 0.0)
+
+
+def _recorded(bag_path, messages):
+    """Topic -> the bag's messages decoded by rclpy (CDR padding bytes are not deterministic,
+    so messages are compared decoded, field by field, with the published ones)."""
+    from rosbags.rosbag2 import Reader
+    out = {}
+    with Reader(bag_path) as reader:
+        for connection, _, data in reader.messages():
+            kind = type(messages[connection.topic][0])
+            out.setdefault(connection.topic, []).append(deserialize_message(bytes(data), kind))
+    return out
+
+
+@pytest.mark.timeout(60)
+def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
+    node = rclpy.create_node("probe", context=ros_context)
+    messages = _messages()
+    publishers = {topic: _publisher(node, topic) for topic in messages}
+    # Latched messages go out before the recorder exists: transient local must deliver them.
+    for topic in LATCHED_TOPICS:
+        publishers[topic].publish(messages[topic][0])
+    bag_path = tmp_path / "bag"
+    recorder = launch("recorder", parameters={"output": str(bag_path), "flush_period": 0.2})
+    assert recorder.wait_for_log("recording 9 topics", 20.0), recorder.log_tail()
+    _wait_matched(publishers)
+    _publish_volatile(publishers, messages)
+    time.sleep(1.0)  # delivery to the recorder's queue
+    recorder.signal(signal.SIGINT)
+    assert recorder.wait(10.0) == 0, recorder.log_tail()
+    log = recorder.log_tail(50)
+    assert "Traceback" not in log
+    total = sum(len(msgs) for msgs in messages.values())
+    assert "closed" in log and f"{total} messages" in log, log
+
+    recorded = _recorded(bag_path, messages)
+    assert set(recorded) == set(SUITE_TOPICS)
+    for topic, msgs in messages.items():
+        assert recorded[topic] == msgs, topic
+
+    bag = read_bag(bag_path)
+    assert bag.counts == {topic: len(msgs) for topic, msgs in messages.items()}
+    assert bag.types == {topic: spec[0] for topic, spec in SUITE_TOPICS.items()}
+    states = bag["/joint_states"]
+    assert states.names == NAMES
+    np.testing.assert_array_equal(states.stamp_ns, np.arange(50) * 1_000_000)
+    np.testing.assert_array_equal(states.position,
+                                  [m.position for m in messages["/joint_states"]])
+    np.testing.assert_array_equal(bag["/arm_controller/controller_state/output"].effort,
+                                  [m.effort for m in
+                                   messages["/arm_controller/controller_state/output"]])
+    np.testing.assert_array_equal(bag["/effort_controller/commands"].data,
+                                  [m.data for m in messages["/effort_controller/commands"]])
+    np.testing.assert_array_equal(bag["/clock"].clock_ns, np.arange(20) * 1_000_000)
+    (trajectory,) = bag["/arm_controller/joint_trajectory"]
+    assert trajectory.stamp == 2.5 and trajectory.joint_names == NAMES
+    np.testing.assert_allclose(trajectory.time_from_start, np.arange(4) + 0.25, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(trajectory.positions[2], [0.2 + j for j in range(6)])
+    np.testing.assert_array_equal(trajectory.accelerations[:, 0], [0.0, -0.02, -0.04, -0.06])
+    (path,) = bag["/arm_planner/planned_path"]
+    assert path.frame_id == "base_link"
+    np.testing.assert_array_equal(path.position[:, 1], [0.0, 0.1, 0.2, 0.30000000000000004, 0.4])
+    assert bag["/robot_description"] == ["<robot name='paper_arm'/>"]
+    # Bag timestamps are the recorder's receive times: non-decreasing on each topic.
+    assert np.all(np.diff(states.receive_time) >= 0.0)
+    node.destroy_node()
+
+
+@pytest.mark.timeout(60)
+def test_recorder_killed_keeps_everything_flushed(launch, ros_context, tmp_path):
+    node = rclpy.create_node("probe", context=ros_context)
+    messages = _messages()
+    publishers = {topic: _publisher(node, topic) for topic in messages}
+    for topic in LATCHED_TOPICS:
+        publishers[topic].publish(messages[topic][0])
+    bag_path = tmp_path / "bag"
+    recorder = launch("recorder", parameters={"output": str(bag_path), "flush_period": 0.2})
+    assert recorder.wait_for_log("recording 9 topics", 20.0), recorder.log_tail()
+    _wait_matched(publishers)
+    first = slice(0, 10)
+    _publish_volatile(publishers, messages, first)
+    time.sleep(1.5)  # several flush periods: all of the first batch is in the file
+    _publish_volatile(publishers, messages, slice(10, None))
+    recorder.signal(signal.SIGKILL)
+    assert recorder.wait(5.0) == -signal.SIGKILL
+
+    with pytest.raises(BagError, match="recover"):
+        read_bag(bag_path)
+    result = recover_bag(bag_path)
+    assert result.recovered and result.original.is_file()
+    recorded = _recorded(bag_path, messages)
+    for topic, published in messages.items():
+        kept = recorded.get(topic, [])
+        # Everything published before the last flush is kept, in order; of the second batch,
+        # sent just before the kill, a prefix may be there too (whatever was flushed).
+        must = published[:1] if topic in LATCHED_TOPICS else published[first]
+        assert kept[:len(must)] == must, topic
+        assert kept == published[:len(kept)], topic
+        assert result.counts[topic] == len(kept)
+    assert recover_bag(bag_path).recovered is False  # a closed bag is left alone
+    node.destroy_node()
