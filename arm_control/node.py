@@ -1,0 +1,330 @@
+"""``arm_controller``: CTC or PD+G as a ROS 2 node (thin adapter over arm_control.controller).
+
+Subscribes /joint_states (sensor_msgs/JointState) and /arm_controller/joint_trajectory
+(trajectory_msgs/JointTrajectory, reliable, transient local, depth 1); answers every valid
+state with one /effort_controller/commands (std_msgs/Float64MultiArray, N m, in the order
+of the ``joints`` parameter), then, when ``publish_state`` is true, with three
+sensor_msgs/JointState topics stamped with the state's sim time, names = joints:
+
+- /arm_controller/controller_state/reference: position = q_d rad, velocity = qd_d rad/s,
+  effort = qdd_d rad/s^2 (an acceleration, not a torque, in the effort field);
+- /arm_controller/controller_state/error: position = e = q_d - q rad, velocity = de rad/s;
+- /arm_controller/controller_state/output: effort = the commanded torque after saturation, N m.
+
+A trajectory's header.stamp is the absolute sim time of its time zero (stamp 0 = sim time
+0), unlike JTC where 0 means "now". kp, kv, control_law and gravity_compensation may be
+changed at run time through the parameter service; they are validated first.
+"""
+from __future__ import annotations
+
+import gc
+import math
+import sys
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.experimental import EventsExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
+
+from arm_control.controller import START_POLICIES, Controller, stamp_seconds
+from arm_control.laws import LAWS, MODES, GainError, sampled_pd_bounds, validate_gains
+from arm_control.reference import JointTrajectory, TrajectoryError
+from arm_motion.nodeutil import StartupError, declare, init, load_robot
+
+RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+BOUND_POLICIES = ("warn", "refuse")
+POLL = 0.05  # s: longest blocking wait, so a signal is noticed promptly
+RUNTIME = ("kp", "kv", "control_law", "gravity_compensation", "publish_state")
+
+
+def trajectory_from_msg(msg) -> tuple[JointTrajectory, float]:
+    """(JointTrajectory, start s) of a trajectory_msgs/JointTrajectory; TrajectoryError naming
+    the field. Velocities/accelerations count only when every point has them."""
+    names = list(msg.joint_names)
+    n = len(names)
+    points = msg.points
+    if not points:
+        raise TrajectoryError("points: expected at least one point, got none")
+    times = [stamp_seconds(p.time_from_start.sec, p.time_from_start.nanosec) for p in points]
+    arrays = {}
+    for field in ("positions", "velocities", "accelerations"):
+        lengths = [len(getattr(p, field)) for p in points]
+        if field != "positions" and all(x == 0 for x in lengths):
+            arrays[field] = None
+            continue
+        for i, length in enumerate(lengths):
+            if length != n:
+                raise TrajectoryError(f"points[{i}].{field}: expected {n} values (one per joint "
+                                      f"name{'' if field == 'positions' else ', or none in every point'}),"
+                                      f" got {length}")
+        arrays[field] = np.array([getattr(p, field) for p in points], dtype=float)
+    trajectory = JointTrajectory(names, times, arrays["positions"], arrays["velocities"],
+                                 arrays["accelerations"])
+    return trajectory, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+
+
+class ControllerNode:
+    """The node; ``run`` spins until SIGINT/SIGTERM and returns the exit code."""
+
+    def __init__(self, context, stop):
+        self.stop = stop
+        self.node = rclpy.create_node("arm_controller", context=context)
+        self.log = self.node.get_logger()
+        self._read_parameters()
+        n = self.core.n
+        self.q = np.zeros(n)
+        self.qd = np.zeros(n)
+        self.measured = False
+        self.index_cache: dict[tuple, list[int] | str] = {}
+        self.cmd_pub = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
+                                                  RELIABLE)
+        prefix = "/arm_controller/controller_state/"
+        self.state_pubs = [self.node.create_publisher(JointState, prefix + x, RELIABLE)
+                           for x in ("reference", "error", "output")]
+        self.node.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
+        self.node.create_subscription(JointTrajectoryMsg, "/arm_controller/joint_trajectory",
+                                      self._on_trajectory, LATCHED)
+        self.node.add_on_set_parameters_callback(self._on_set_parameters)
+        self.cmd_msg = Float64MultiArray()
+        self.cmd_msg.layout.dim = [MultiArrayDimension(label="joints", size=n, stride=n)]
+        self.state_msgs = [JointState() for _ in range(3)]
+        for msg in self.state_msgs:
+            msg.name = self.joints
+        self.executor = EventsExecutor(context=context)
+        self.executor.add_node(self.node)
+
+    # -- parameters -----------------------------------------------------------
+    def _read_parameters(self):
+        node = self.node
+        robot = load_robot(declare(node, "robot_description_file", "",
+                                   "controller's own robot YAML; '' = config/robot.yaml, "
+                                   "relative to config/", read_only=True))
+        n = robot.n
+        law = declare(node, "control_law", "ctc", "ctc | pdg")
+        if law not in LAWS:
+            raise StartupError(f"control_law: expected one of {list(LAWS)}, got {law!r}")
+        kp = declare(node, "kp", [900.0] * n, "proportional gains (CTC 1/s^2, PD+G N m/rad)")
+        kv = declare(node, "kv", [60.0] * n, "derivative gains (CTC 1/s, PD+G N m s/rad)")
+        try:
+            validate_gains(kp, kv, n)
+        except GainError as error:
+            raise StartupError(str(error)) from None
+        joints = declare(node, "joints", list(robot.joint_names),
+                         "joint order of the commands; a permutation of the model's joints",
+                         read_only=True)
+        if sorted(joints) != sorted(robot.joint_names) or len(set(joints)) != len(joints):
+            raise StartupError(f"joints: expected a permutation of the model's joints "
+                               f"{robot.joint_names}, got {joints}")
+        gravity = declare(node, "gravity_compensation", True, "PD+G: add G(q) (false = plain PD)")
+        self.publish_state = declare(node, "publish_state", True,
+                                     "publish /arm_controller/controller_state/*")
+        self.wait_for_trajectory = declare(node, "wait_for_trajectory", False,
+                                           "publish no command before a trajectory arrives",
+                                           read_only=True)
+        tolerance = declare(node, "start_tolerance", 0.1,
+                            "rad: largest accepted gap between a trajectory's first point and q",
+                            read_only=True)
+        on_start = declare(node, "on_start_error", "accept",
+                           "accept (with a warning) | reject a trajectory starting far away",
+                           read_only=True)
+        if on_start not in START_POLICIES:
+            raise StartupError(f"on_start_error: expected one of {list(START_POLICIES)}, "
+                               f"got {on_start!r}")
+        if not (tolerance >= 0.0):
+            raise StartupError(f"start_tolerance: expected an angle >= 0 rad, got {tolerance!r}")
+        self.rate_hz = declare(node, "rate_hz", 1000.0, "loop rate, Hz, for the sampled-PD check",
+                               read_only=True)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
+            raise StartupError(f"rate_hz: expected a finite rate > 0 Hz, got {self.rate_hz!r}")
+        self.loop_mode = declare(node, "loop_mode", "lockstep",
+                                 "lockstep | realtime: for the sampled-PD check", read_only=True)
+        if self.loop_mode not in MODES:
+            raise StartupError(f"loop_mode: expected one of {list(MODES)}, got {self.loop_mode!r}")
+        self.on_bound = declare(node, "on_sampling_bound", "warn",
+                                "warn | refuse (exit 2) when PD+G's Kv T / B_ii passes its bound",
+                                read_only=True)
+        if self.on_bound not in BOUND_POLICIES:
+            raise StartupError(f"on_sampling_bound: expected one of {list(BOUND_POLICIES)}, "
+                               f"got {self.on_bound!r}")
+        wrench = declare(node, "wrench", [0.0] * 6, "flange wrench CTC compensates: [F N, M N m], "
+                         "base frame, flange on environment; zeros = not told", read_only=True)
+        if len(wrench) != 6 or not all(math.isfinite(x) for x in wrench):
+            raise StartupError(f"wrench: expected 6 finite numbers, got {wrench}")
+        w_start = declare(node, "wrench_start", 0.0, "s", read_only=True)
+        w_stop = declare(node, "wrench_stop", 0.0, "s (0 = never)", read_only=True)
+        known = None
+        if any(wrench):
+            w = np.array(wrench, dtype=float)
+            zero = np.zeros(6)
+            known = (lambda t: w if t >= w_start and not (w_stop and t >= w_stop) else zero)
+        self.joints = list(joints)
+        self.core = Controller(robot, law, kp, kv, gravity=gravity, wrench=known,
+                               start_tolerance=tolerance, on_start_error=on_start)
+        # commands and states in ``joints`` order; the core works in the model's order
+        self.out_order = [robot.joint_names.index(x) for x in self.joints]
+        self.log.info(f"{law} on {robot.name} ({robot.source}), joints {self.joints}")
+        self._check_sampling(law, np.asarray(kv, dtype=float))
+
+    def _check_sampling(self, law: str, kv: np.ndarray) -> bool:
+        """PD+G's sampled stability bound at q = 0 (see laws.sampled_pd_bounds); True if met."""
+        if law != "pdg":
+            return True
+        bad = sampled_pd_bounds(self.core.robot, np.zeros(self.core.n), kv, self.rate_hz,
+                                self.loop_mode)
+        for i, ratio, bound in bad:
+            text = (f"kv[{i}]: {self.core.joint_names[i]} has Kv T / B_ii = {ratio:.3g} >= {bound:g} "
+                    f"at {self.rate_hz:g} Hz {self.loop_mode}: sampled PD+G will diverge on this "
+                    f"joint (lower kv, raise the rate, or use ctc)")
+            if self.on_bound == "refuse":
+                raise StartupError(text)
+            self.log.warning(text)
+        return not bad
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        values = {p.name: p.value for p in parameters}
+        unknown = [x for x in values if x not in RUNTIME]
+        if unknown:
+            return SetParametersResult(successful=False,
+                                       reason=f"{unknown[0]}: cannot change at run time")
+        law = values.get("control_law", self.core.law)
+        if law not in LAWS:
+            return SetParametersResult(successful=False,
+                                       reason=f"control_law: expected one of {list(LAWS)}, "
+                                              f"got {law!r}")
+        try:
+            kp, kv = validate_gains(values.get("kp", self.core.kp), values.get("kv", self.core.kv),
+                                    self.core.n)
+        except GainError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if law == "pdg" and self.on_bound == "refuse":
+            if sampled_pd_bounds(self.core.robot, np.zeros(self.core.n), kv, self.rate_hz,
+                                 self.loop_mode):
+                return SetParametersResult(successful=False, reason="kv: beyond the sampled "
+                                           "PD+G stability bound (on_sampling_bound = refuse)")
+        else:
+            self._check_sampling(law, kv)
+        self.core.set_law(law)
+        self.core.set_gains(kp, kv)
+        if "gravity_compensation" in values:
+            self.core.gravity = bool(values["gravity_compensation"])
+        if "publish_state" in values:
+            self.publish_state = bool(values["publish_state"])
+        self.log.info(f"parameters changed: {sorted(values)}")
+        return SetParametersResult(successful=True)
+
+    # -- messages -------------------------------------------------------------
+    def _state_order(self, names) -> list[int] | str:
+        """Indices that put a JointState's arrays in the model's order, or the rejection reason."""
+        key = tuple(names)
+        cached = self.index_cache.get(key)
+        if cached is not None:
+            return cached
+        model = self.core.joint_names
+        if len(set(key)) != len(key):
+            dup = sorted({x for x in key if key.count(x) > 1})[0]
+            result = f"name: duplicated joint {dup!r}"
+        elif any(x not in key for x in model):
+            result = f"name: missing joint {[x for x in model if x not in key][0]!r}, expected {model}"
+        else:
+            extra = [x for x in key if x not in model]
+            result = f"name: unknown joint {extra[0]!r}, expected {model}" if extra else \
+                [key.index(x) for x in model]
+        if len(self.index_cache) < 64:
+            self.index_cache[key] = result
+        return result
+
+    def _reject_state(self, reason: str):
+        self.log.error(f"/joint_states rejected: {reason}; no command for this state",
+                       throttle_duration_sec=1.0)
+
+    def _on_state(self, msg):
+        order = self._state_order(msg.name)
+        if isinstance(order, str):
+            return self._reject_state(order)
+        m = len(msg.name)
+        if len(msg.position) != m or len(msg.velocity) != m:
+            return self._reject_state(f"position/velocity: expected {m} values each (one per "
+                                      f"name), got {len(msg.position)} and {len(msg.velocity)}")
+        q = np.asarray(msg.position)[order]
+        qd = np.asarray(msg.velocity)[order]
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            return self._reject_state("position/velocity: expected finite values, got "
+                                      f"{q.tolist()} / {qd.tolist()}")
+        self.q, self.qd, self.measured = q, qd, True
+        if self.wait_for_trajectory and self.core.trajectory is None:
+            return
+        stamp = msg.header.stamp
+        out = self.core.update(stamp_seconds(stamp.sec, stamp.nanosec), q, qd)
+        tau = out.tau
+        if not np.isfinite(tau).all():
+            self.log.error(f"computed torque is not finite ({tau.tolist()}) at t = "
+                           f"{stamp_seconds(stamp.sec, stamp.nanosec):.6f} s; nothing published",
+                           throttle_duration_sec=1.0)
+            return
+        order_out = self.out_order
+        self.cmd_msg.data = tau[order_out].tolist()
+        self.cmd_pub.publish(self.cmd_msg)
+        if self.publish_state:
+            ref, err, output = self.state_msgs
+            for m_ in self.state_msgs:
+                m_.header.stamp = stamp
+            ref.position = out.q_d[order_out].tolist()
+            ref.velocity = out.qd_d[order_out].tolist()
+            ref.effort = out.qdd_d[order_out].tolist()
+            err.position = out.e[order_out].tolist()
+            err.velocity = out.de[order_out].tolist()
+            output.effort = self.cmd_msg.data
+            for pub, m_ in zip(self.state_pubs, self.state_msgs):
+                pub.publish(m_)
+
+    def _on_trajectory(self, msg):
+        try:
+            trajectory, start = trajectory_from_msg(msg)
+            warning = self.core.set_trajectory(trajectory, start,
+                                               self.q if self.measured else None)
+        except TrajectoryError as error:
+            self.log.error(f"/arm_controller/joint_trajectory rejected: {error}; "
+                           f"the current reference stays")
+            return
+        if warning:
+            self.log.warning(f"/arm_controller/joint_trajectory: {warning}")
+        self.log.info(f"trajectory accepted: {len(trajectory.times)} points over "
+                      f"{trajectory.duration:g} s from sim time {start:.6f} s")
+
+    def run(self) -> int:
+        gc.collect()
+        gc.freeze()  # no collector stalls in the loop (the start-up objects are never freed)
+        while not self.stop:
+            self.executor.spin_once(timeout_sec=POLL)
+        return 0
+
+    def destroy(self):
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
+def main(args=None) -> int:
+    context, stop = init(args)
+    code = 0
+    controller = None
+    try:
+        controller = ControllerNode(context, stop)
+        code = controller.run()
+    except StartupError as error:
+        rclpy.logging.get_logger("arm_controller").fatal(str(error))
+        code = 2
+    finally:
+        if controller is not None:
+            controller.destroy()
+        context.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

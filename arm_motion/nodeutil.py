@@ -1,0 +1,88 @@
+"""What the suite's nodes share: typed parameter declaration, clean signal handling, start-up errors.
+
+Only the node modules import this (it imports rclpy).
+"""
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from arm_model import Robot, config_dir, config_file
+
+
+class StartupError(ValueError):
+    """A parameter is invalid at start; the message names it and the expected value."""
+
+
+class StopFlag:
+    """Set by SIGINT or SIGTERM; the nodes' loops poll it so they end cleanly (exit 0)."""
+
+    def __init__(self):
+        self.stop = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, _signum, _frame):
+        self.stop = True
+
+    def __bool__(self):
+        return self.stop
+
+
+def init(args=None):
+    """rclpy.init with our own signal handlers (rclpy's would raise inside callbacks)."""
+    context = rclpy.context.Context()
+    rclpy.init(args=args if args is not None else sys.argv, context=context,
+               signal_handler_options=SignalHandlerOptions.NO)
+    return context, StopFlag()
+
+
+_EMPTY_TYPES = {"double": Parameter.Type.DOUBLE_ARRAY, "string": Parameter.Type.STRING_ARRAY}
+
+
+def declare(node, name: str, default, description: str, read_only: bool = False,
+            empty: str = "double"):
+    """Declare a typed parameter (type from ``default``; an empty list is a ``empty`` array)
+    and return its value. A value of the wrong type is a StartupError naming the parameter."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    try:
+        if isinstance(default, list) and not default:
+            value = node.declare_parameter(name, _EMPTY_TYPES[empty], descriptor).value
+            return [] if value is None else list(value)
+        value = node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterTypeException as error:
+        kind = type(default).__name__ if not isinstance(default, list) else \
+            f"list of {type(default[0]).__name__}"
+        raise StartupError(f"{name}: expected a {kind} like {default!r} ({error})") from None
+    return list(value) if isinstance(default, list) else value
+
+
+def resolve_description(value: str) -> Path:
+    """robot_description_file: "" = config/robot.yaml, relative = against config_dir()."""
+    if not value:
+        return config_file("robot.yaml")
+    path = Path(value)
+    return path if path.is_absolute() else config_dir() / path
+
+
+def load_robot(value: str) -> Robot:
+    """The robot of a robot_description_file parameter; StartupError naming it on failure."""
+    path = resolve_description(value)
+    if not path.is_file():
+        raise StartupError(f"robot_description_file: expected an existing file, got {value!r} "
+                           f"(resolved to {path})")
+    try:
+        return Robot.from_yaml(path)
+    except ValueError as error:  # DescriptionError names the file and key
+        raise StartupError(f"robot_description_file: {error}") from None
+
+
+def float_list(value) -> list[float]:
+    return [float(x) for x in value]

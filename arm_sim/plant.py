@@ -1,0 +1,156 @@
+"""The simulated arm (the plant): its state, one control period of motion, and divergence checks.
+
+Pinocchio-style split: the ``Robot`` (the plant's own description) is immutable; the
+``Plant`` holds the mutable state (step index k, time t, q, qd) and the plant's inputs.
+
+One step k -> k+1 holds over the period T = 1 / rate_hz the applied torque
+
+    tau_k = sat(command_k) + d(t_k)          (n,) N m, the tau of paper eq. (30)
+
+and the flange wrench F_e(t_k); friction Fv qd + Fs sgn(qd) and J^T F_e act inside the
+equation of motion B qdd + N = tau (N of eq. 31), so they are integrated continuously,
+not held. sat() clips each joint at its effort limit where the description sets one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from arm_sim.disturbance import Disturbance, FlangeWrench
+from arm_sim.integrate import INTEGRATORS, dop853_step, rk4_step
+
+NANOSECONDS = 1_000_000_000
+
+
+class PlantDivergence(RuntimeError):
+    """The plant's state became non-finite or a joint far exceeded its velocity limit.
+
+    Attributes: t (s) at the end of the failed step, joint (name), reason (text).
+    """
+
+    def __init__(self, t: float, joint: str, reason: str):
+        super().__init__(f"plant diverged at t = {t:.6f} s: {joint} {reason}")
+        self.t = t
+        self.joint = joint
+        self.reason = reason
+
+
+def step_time_ns(k: int, rate_hz: float) -> int:
+    """Sim time of step k in integer nanoseconds (round(k / rate_hz * 1e9)).
+
+    Every part of the loop (stamps, the controller's trajectory clock, the in-process
+    runner) derives time from this one integer so DDS and in-process runs see the
+    same float times to the last bit.
+    """
+    return int(round(k * NANOSECONDS / rate_hz))
+
+
+def seconds(time_ns: int) -> float:
+    """Float seconds of an integer nanosecond time, read as every node reads a ROS stamp.
+
+    sec + nanosec / 1e9: the division is correctly rounded, so 0.5 s stays exactly 0.5.
+    """
+    sec, nanosec = divmod(int(time_ns), NANOSECONDS)
+    return sec + nanosec / 1e9
+
+
+class Plant:
+    """The arm integrated at a fixed control rate with the torque held over each period.
+
+    robot: the plant's ``arm_model.Robot``; q0 (n,) rad, qd0 (n,) rad/s initial state;
+    rate_hz: control rate (one ``step`` = 1 / rate_hz s); integrator ``rk4`` (with
+    ``substeps`` sub-steps per period) or ``dop853`` (reference, slow);
+    velocity_factor: divergence is declared when |qd_i| > velocity_factor x the joint's
+    velocity limit (or > ``velocity_cap`` rad/s for a joint without a limit).
+    """
+
+    def __init__(self, robot, q0, qd0=None, *, rate_hz: float = 1000.0, integrator: str = "rk4",
+                 substeps: int = 1, disturbance: Disturbance | None = None,
+                 wrench: FlangeWrench | None = None, velocity_factor: float = 10.0,
+                 velocity_cap: float = 1000.0):
+        n = robot.n
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            raise ValueError(f"rate_hz: expected a finite rate > 0 Hz, got {rate_hz!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator: expected one of {list(INTEGRATORS)}, got {integrator!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps: expected an integer >= 1, got {substeps!r}")
+        if not (math.isfinite(velocity_factor) and velocity_factor > 1.0):
+            raise ValueError(f"velocity_factor: expected a finite factor > 1, got {velocity_factor!r}")
+        self.robot = robot
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.integrator = integrator
+        self.substeps = int(substeps)
+        self.disturbance = disturbance if disturbance is not None else Disturbance(n=n)
+        self.wrench = wrench if wrench is not None else FlangeWrench()
+        if self.disturbance.n != n:
+            raise ValueError(f"disturbance: expected {n} joints, got {self.disturbance.n}")
+        self.effort_limits = robot.effort_limits
+        limits = robot.velocity_limits
+        self.velocity_bound = np.where(np.isfinite(limits), velocity_factor * limits, velocity_cap)
+        self.k = 0
+        self.last_tau = np.zeros(n)
+        self.q = self._initial(q0, "initial_positions")
+        self.qd = np.zeros(n) if qd0 is None else self._initial(qd0, "initial_velocities")
+
+    def _initial(self, value, name: str) -> np.ndarray:
+        array = np.array(value, dtype=float).reshape(-1)
+        if array.shape != (self.robot.n,):
+            raise ValueError(f"{name}: expected {self.robot.n} values (one per joint), "
+                             f"got {array.size}")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name}: expected finite values, got {array.tolist()}")
+        return array
+
+    # -- time ---------------------------------------------------------------
+    @property
+    def time_ns(self) -> int:
+        """Sim time of the current state, integer ns."""
+        return step_time_ns(self.k, self.rate_hz)
+
+    @property
+    def t(self) -> float:
+        """Sim time of the current state, s."""
+        return seconds(self.time_ns)
+
+    # -- inputs -------------------------------------------------------------
+    def applied_torque(self, command: np.ndarray) -> np.ndarray:
+        """tau_k = sat(command) + d(t_k), (n,) N m. Advances a noise disturbance by one draw."""
+        return np.clip(command, -self.effort_limits, self.effort_limits) + \
+            self.disturbance.torque(self.t)
+
+    # -- motion -------------------------------------------------------------
+    def step(self, command: np.ndarray) -> np.ndarray:
+        """Apply ``command`` (n,) N m over one period from the current state; returns tau_k.
+
+        Raises PlantDivergence (state left unchanged) when the new state is non-finite or a
+        velocity far exceeds its limit.
+        """
+        tau = self.applied_torque(command)
+        self.last_tau = tau  # kept for the caller's record even when the step diverges
+        wrench = self.wrench.at(self.t)
+        if self.integrator == "rk4":
+            q, qd = rk4_step(self.robot, self.q, self.qd, tau, wrench, self.dt, self.substeps)
+        else:
+            q, qd = dop853_step(self.robot, self.q, self.qd, tau, wrench, self.dt)
+        self._check(q, qd)
+        self.q, self.qd = q, qd
+        self.k += 1
+        return tau
+
+    def _check(self, q: np.ndarray, qd: np.ndarray) -> None:
+        t_end = seconds(step_time_ns(self.k + 1, self.rate_hz))
+        names = self.robot.joint_names
+        finite = np.isfinite(q) & np.isfinite(qd)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            raise PlantDivergence(t_end, names[i], f"state is not finite (q = {q[i]!r} rad, "
+                                                  f"qd = {qd[i]!r} rad/s)")
+        over = np.abs(qd) > self.velocity_bound
+        if over.any():
+            i = int(np.argmax(over))
+            raise PlantDivergence(t_end, names[i], f"velocity {qd[i]:.6g} rad/s exceeds the "
+                                                  f"divergence bound {self.velocity_bound[i]:.6g} "
+                                                  f"rad/s")
