@@ -181,6 +181,35 @@ def solve_wrist_orientation(dh: np.ndarray, sign: int, r36: np.ndarray, seed: np
     return solutions
 
 
+# Restarts that lead Newton-Raphson from one arm branch to the others (shoulder
+# and elbow flips), tried only when the branch nearest the seed breaks a limit.
+_BRANCH_RESTARTS = np.array([[math.pi, 0.0, 0.0], [0.0, 0.0, math.pi], [math.pi, 0.0, math.pi],
+                             [0.0, math.pi, 0.0], [math.pi, math.pi, 0.0]])
+
+
+def _wrap_arm(q_arm, seed, limits):
+    wrapped = [_nearest_turn(x, s, lim) for x, s, lim in zip(q_arm, seed, limits)]
+    return None if any(w is None for w in wrapped) else np.array(wrapped)
+
+
+def _arm_within_limits(dh, target, seed, limits) -> np.ndarray:
+    """q1..q3 reaching the wrist centre inside the limits, the branch nearest the seed."""
+    first = solve_wrist_position(dh, target, seed)
+    wrapped = _wrap_arm(first, seed, limits)
+    if wrapped is not None:
+        return wrapped
+    candidates = []
+    for restart in _BRANCH_RESTARTS:
+        other = _wrap_arm(solve_wrist_position(dh, target, first + restart), seed, limits)
+        if other is not None:
+            candidates.append(other)
+    if not candidates:
+        bad = next(k for k in range(3) if _nearest_turn(first[k], seed[k], limits[k]) is None)
+        raise IKError(f"joint {bad + 1} would need {first[bad]:.6g} rad, outside its limits "
+                      f"{list(limits[bad])} rad, on every arm branch")
+    return min(candidates, key=lambda c: float(np.abs(c - seed).sum()))
+
+
 def ikine(dh: np.ndarray, pose: np.ndarray, seed: np.ndarray,
           limits: list[tuple[float, float] | None]) -> np.ndarray:
     """Joint vector (6,) rad reaching the flange pose (4x4, base frame), the branch nearest ``seed``.
@@ -195,13 +224,7 @@ def ikine(dh: np.ndarray, pose: np.ndarray, seed: np.ndarray,
         raise IKError("pose rotation is not orthonormal with determinant +1")
     sign = check_spherical_wrist(dh)
     seed = np.asarray(seed, dtype=float)
-    q_arm = solve_wrist_position(dh, wrist_centre(dh, pose), seed[:3])
-    for k in range(3):
-        wrapped = _nearest_turn(q_arm[k], seed[k], limits[k])
-        if wrapped is None:
-            raise IKError(f"joint {k + 1} would need {q_arm[k]:.6g} rad, outside its limits "
-                          f"{list(limits[k])} rad")
-        q_arm[k] = wrapped
+    q_arm = _arm_within_limits(dh, wrist_centre(dh, pose), seed[:3], limits[:3])
     r03 = frames(dh[:3], q_arm)[3, :3, :3]
     wrist = solve_wrist_orientation(dh, sign, r03.T @ rotation, seed[3:], limits[3:])
     if not wrist:
