@@ -130,6 +130,10 @@ class Controller:
         self.start = float(start)
         return warning
 
+    def restart(self) -> None:
+        """Forget the held position (the plant restarted): the next state sets it again."""
+        self._hold = None
+
     # -- one cycle --------------------------------------------------------------
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_d rad, qd_d rad/s, qdd_d rad/s^2) at sim time t s."""

@@ -98,6 +98,11 @@ class ControllerNode:
             msg.name = self.joints
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
+        self.last_stamp = None  # (sec, nanosec) of the last state answered
+        # load the compiled dynamics now, not inside the first answer
+        zero = np.zeros(n)
+        self.core.robot.inverse_dynamics(zero, zero, zero, np.zeros(6))
+        self.core.robot.gravity(zero)
 
     # -- parameters -----------------------------------------------------------
     def _read_parameters(self):
@@ -260,6 +265,14 @@ class ControllerNode:
         if self.wait_for_trajectory and self.core.trajectory is None:
             return
         stamp = msg.header.stamp
+        key = (stamp.sec, stamp.nanosec)
+        if key == self.last_stamp:  # a lockstep re-send of a state already answered
+            return
+        if self.last_stamp is not None and key < self.last_stamp:
+            self.log.warning(f"sim time went back to {key[0]}.{key[1]:09d} s: the simulator "
+                             f"restarted; holding its first position again")
+            self.core.restart()
+        self.last_stamp = key
         out = self.core.update(stamp_seconds(stamp.sec, stamp.nanosec), q, qd)
         tau = out.tau
         if not np.isfinite(tau).all():

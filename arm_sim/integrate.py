@@ -9,9 +9,13 @@ DOP853 at tight tolerances) is the accuracy reference the tests hold it against.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.integrate import solve_ivp
 
+from arm_model import fast
+
 INTEGRATORS = ("rk4", "dop853")
+_NO_WRENCH = np.zeros(6)
 
 
 def rk4_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None,
@@ -20,8 +24,44 @@ def rk4_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.n
 
     Global error O(h^4) with h = dt / substeps; the arm is not stiff at control rates
     (its fastest closed-loop pole is ~Kv/2 = 30 rad/s), so an explicit fourth-order
-    method is accurate to ~1e-13 rad per millisecond step.
+    method is accurate to ~1e-13 rad per millisecond step. Compiled (the same arithmetic
+    as ``rk4_step_reference``) when the model exposes its fast-path arrays.
     """
+    arrays = getattr(robot, "_dynamics", None)
+    if arrays is None:
+        return rk4_step_reference(robot, q, qd, tau, wrench, dt, substeps)
+    return _rk4(*arrays, np.ascontiguousarray(q, dtype=float),
+                np.ascontiguousarray(qd, dtype=float), np.ascontiguousarray(tau, dtype=float),
+                _NO_WRENCH if wrench is None else np.ascontiguousarray(wrench, dtype=float),
+                float(dt), int(substeps))
+
+
+@njit(cache=True)
+def _rk4(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, q, qd, tau, wrench,
+         dt, substeps):
+    # arm_model.fast's arrays (Robot._dynamics): the model's data, read only.
+    h = dt / substeps
+    half = 0.5 * h
+    for _ in range(substeps):
+        a1 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
+                                   gravity, q, qd, tau, wrench)
+        v2 = qd + half * a1
+        a2 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
+                                   gravity, q + half * qd, v2, tau, wrench)
+        v3 = qd + half * a2
+        a3 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
+                                   gravity, q + half * v2, v3, tau, wrench)
+        v4 = qd + h * a3
+        a4 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
+                                   gravity, q + h * v3, v4, tau, wrench)
+        q = q + (h / 6.0) * (qd + 2.0 * (v2 + v3) + v4)
+        qd = qd + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+    return q, qd
+
+
+def rk4_step_reference(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None,
+             dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """``rk4_step`` in plain numpy through ``robot.forward_dynamics`` (readable reference)."""
     fd = robot.forward_dynamics
     h = dt / substeps
     half = 0.5 * h

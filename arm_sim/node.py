@@ -40,6 +40,7 @@ DIVERGENCE_POLICIES = ("exit", "freeze")
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy's TimeSource
 POLL = 0.05  # s: longest blocking wait, so a signal is noticed promptly
+REPUBLISH = 0.2  # s: lockstep re-sends an unanswered state this often
 
 
 def _choice(name: str, value: str, options) -> str:
@@ -86,6 +87,9 @@ class Simulator:
         self.clock_msg = Clock()
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
+        # load the compiled dynamics now, not inside the first step
+        robot = self.plant.robot
+        robot.forward_dynamics(self.plant.q, self.plant.qd, np.zeros(n), np.zeros(6))
 
     # -- parameters ---------------------------------------------------------
     def _read_parameters(self):
@@ -197,6 +201,7 @@ class Simulator:
         self.clock_pub.publish(self.clock_msg)
 
     def _matched(self) -> bool:
+        """Someone reads the states and someone publishes commands (discovery is done)."""
         return self.js_pub.get_subscription_count() > 0 and self.cmd_sub.get_publisher_count() > 0
 
     def _wait_for_controller(self, timeout: float) -> bool:
@@ -276,22 +281,19 @@ class Simulator:
     def _await_answer(self, timeout: float) -> bool:
         """Spin until a valid command arrives after the last publish, or ``timeout`` wall s.
 
-        If the controller vanished and came back (restart), the current state is published
-        again so the newcomer can answer it.
+        While no answer comes the state is published again every REPUBLISH s: a controller
+        that matched late or restarted gets it (the controller answers each stamp once).
         """
         deadline = time.perf_counter() + timeout
-        next_check = time.perf_counter() + POLL
-        matched = True
+        republish = time.perf_counter() + REPUBLISH
         while not self.fresh:
             now = time.perf_counter()
             if now >= deadline or self.stop:
                 return False
             self.executor.spin_once(timeout_sec=min(deadline - now, POLL))
-            if not self.fresh and time.perf_counter() >= next_check:
-                next_check = time.perf_counter() + POLL
-                was, matched = matched, self._matched()
-                if matched and not was:
-                    self._publish_state(np.asarray(self.state_msg.effort))
+            if not self.fresh and time.perf_counter() >= republish:
+                republish = time.perf_counter() + REPUBLISH
+                self.js_pub.publish(self.state_msg)
         return True
 
     def _realtime(self) -> int:

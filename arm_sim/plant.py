@@ -125,9 +125,14 @@ class Plant:
     def step(self, command: np.ndarray) -> np.ndarray:
         """Apply ``command`` (n,) N m over one period from the current state; returns tau_k.
 
-        Raises PlantDivergence (state left unchanged) when the new state is non-finite or a
+        Raises ValueError for a non-finite command (nothing happens), PlantDivergence (state left unchanged) when the new state is non-finite or a
         velocity far exceeds its limit.
         """
+        finite = np.isfinite(command)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            raise ValueError(f"command[{i}] ({self.robot.joint_names[i]}): expected a finite "
+                             f"torque, got {float(command[i])!r}")
         tau = self.applied_torque(command)
         self.last_tau = tau  # kept for the caller's record even when the step diverges
         wrench = self.wrench.at(self.t)
@@ -146,8 +151,8 @@ class Plant:
         finite = np.isfinite(q) & np.isfinite(qd)
         if not finite.all():
             i = int(np.argmin(finite))
-            raise PlantDivergence(t_end, names[i], f"state is not finite (q = {q[i]!r} rad, "
-                                                  f"qd = {qd[i]!r} rad/s)")
+            raise PlantDivergence(t_end, names[i], f"state is not finite (q = {float(q[i])!r} "
+                                                  f"rad, qd = {float(qd[i])!r} rad/s)")
         over = np.abs(qd) > self.velocity_bound
         if over.any():
             i = int(np.argmax(over))
