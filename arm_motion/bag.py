@@ -206,8 +206,8 @@ class BagWriter:
                                f"(expected a ROS 2 Jazzy type such as {JOINT_STATE})")
             if kind not in (RELIABLE, LATCHED, CLOCK_QOS):
                 raise BagError(f"topic {topic}: unknown QoS kind {kind!r}")
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         try:
+            self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
             self._writer.open()
         except (WriterError, OSError) as exc:
             raise BagError(f"cannot create the bag: {exc}") from None
@@ -272,8 +272,8 @@ def _joint_states(messages: list, where: str) -> JointStateSeries:
     stamp_ns = np.array([_stamp_ns(m.header.stamp) for _, m in messages], dtype=np.int64)
     n = len(names)
     return JointStateSeries(
-        stamp=stamp_ns * 1e-9, stamp_ns=stamp_ns,
-        receive_time=np.array([t for t, _ in messages], dtype=float) * 1e-9, names=names,
+        stamp=stamp_ns / 1e9, stamp_ns=stamp_ns,
+        receive_time=np.array([t for t, _ in messages], dtype=float) / 1e9, names=names,
         position=_rows([m.position for _, m in messages], n, f"{where}: position"),
         velocity=_rows([m.velocity for _, m in messages], n, f"{where}: velocity"),
         effort=_rows([m.effort for _, m in messages], n, f"{where}: effort"))
@@ -281,23 +281,23 @@ def _joint_states(messages: list, where: str) -> JointStateSeries:
 
 def _arrays(messages: list, where: str) -> ArraySeries:
     width = len(messages[0][1].data) if messages else 0
-    return ArraySeries(receive_time=np.array([t for t, _ in messages], dtype=float) * 1e-9,
+    return ArraySeries(receive_time=np.array([t for t, _ in messages], dtype=float) / 1e9,
                        data=_rows([m.data for _, m in messages], width, f"{where}: data"))
 
 
 def _clock(messages: list) -> ClockSeries:
     clock_ns = np.array([_stamp_ns(m.clock) for _, m in messages], dtype=np.int64)
-    return ClockSeries(receive_time=np.array([t for t, _ in messages], dtype=float) * 1e-9,
-                       clock=clock_ns * 1e-9, clock_ns=clock_ns)
+    return ClockSeries(receive_time=np.array([t for t, _ in messages], dtype=float) / 1e9,
+                       clock=clock_ns / 1e9, clock_ns=clock_ns)
 
 
 def _trajectory(receive_ns: int, msg, where: str) -> Trajectory:
     n = len(msg.joint_names)
     points = msg.points
     return Trajectory(
-        stamp=_stamp_ns(msg.header.stamp) * 1e-9, receive_time=receive_ns * 1e-9,
+        stamp=_stamp_ns(msg.header.stamp) / 1e9, receive_time=receive_ns / 1e9,
         joint_names=list(msg.joint_names),
-        time_from_start=np.array([_stamp_ns(p.time_from_start) * 1e-9 for p in points]),
+        time_from_start=np.array([_stamp_ns(p.time_from_start) / 1e9 for p in points]),
         positions=_rows([p.positions for p in points], n, f"{where}: points.positions"),
         velocities=_rows([p.velocities for p in points], n, f"{where}: points.velocities"),
         accelerations=_rows([p.accelerations for p in points], n,
@@ -307,9 +307,9 @@ def _trajectory(receive_ns: int, msg, where: str) -> Trajectory:
 def _path(receive_ns: int, msg) -> PlannedPath:
     poses = msg.poses
     return PlannedPath(
-        stamp=_stamp_ns(msg.header.stamp) * 1e-9, receive_time=receive_ns * 1e-9,
+        stamp=_stamp_ns(msg.header.stamp) / 1e9, receive_time=receive_ns / 1e9,
         frame_id=msg.header.frame_id,
-        pose_stamp=np.array([_stamp_ns(p.header.stamp) * 1e-9 for p in poses]),
+        pose_stamp=np.array([_stamp_ns(p.header.stamp) / 1e9 for p in poses]),
         position=np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                            for p in poses]).reshape(-1, 3),
         orientation=np.array([[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
@@ -356,7 +356,9 @@ def read_bag(path: str | Path, topics: list[str] | None = None) -> Bag:
                            if topics is None or c.topic in topics]
             types = {c.topic: c.msgtype for c in connections}
             raw: dict[str, list] = {topic: [] for topic in types}
-            for connection, timestamp, data in reader.messages(connections=connections):
+            # rosbags reads every connection when given none: skip the call then.
+            for connection, timestamp, data in (reader.messages(connections=connections)
+                                                if connections else ()):
                 raw[connection.topic].append((timestamp, data))
     except ReaderError as exc:
         raise BagError(f"{path}: cannot read the bag ({exc})") from None
@@ -435,7 +437,7 @@ def join_tracking(bag: Bag, state_topic: str = STATE_TOPIC,
                        f"a message of {reference_topic} ({len(reference)})")
     si = len(state) - 1 - s_rev[s_pos]
     ri = len(reference) - 1 - r_rev[r_pos]
-    return Tracking(t=common * 1e-9, joint_names=list(state.names),
+    return Tracking(t=common / 1e9, joint_names=list(state.names),
                     q=state.position[si], qd=state.velocity[si], tau=state.effort[si],
                     q_d=reference.position[ri], qd_d=reference.velocity[ri],
                     qdd_d=reference.effort[ri])

@@ -1,0 +1,167 @@
+"""Bag writing, reading and recovery without ROS: rosbags serializes the messages."""
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from arm_motion.bag import (SUITE_TOPICS, BagError, BagWriter, join_tracking, read_bag,
+                            recover_bag)
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+STRING = TYPESTORE.types["std_msgs/msg/String"]
+TOPIC = "/robot_description"
+
+
+def _string(k):
+    # long payloads: a chunk is then far larger than its message index records
+    return TYPESTORE.serialize_cdr(STRING(data=f"{k:04d}" + "x" * 300), "std_msgs/msg/String")
+
+
+def _payloads(bag_path):
+    with Reader(bag_path) as reader:
+        return [bytes(d) for _, _, d in reader.messages()]
+
+
+def test_unclosed_bag_is_refused_then_rebuilt_from_its_flushed_chunks(tmp_path):
+    """Cut the file of an unclosed bag anywhere: recovery keeps exactly the complete chunks."""
+    source = tmp_path / "source"
+    writer = BagWriter(source, {TOPIC: SUITE_TOPICS[TOPIC]})
+    mcap = source / "source.mcap"
+    sizes = []
+    for chunk in range(4):
+        for k in range(5):
+            writer.write(TOPIC, 1000 * (5 * chunk + k), _string(5 * chunk + k))
+        writer.flush()
+        sizes.append(mcap.stat().st_size)
+    data = mcap.read_bytes()
+    expected = [_string(k) for k in range(20)]
+    cuts = {}
+    for k, size in enumerate(sizes):
+        cuts[size] = 5 * (k + 1)                     # right after chunk k and its index
+        start = sizes[k - 1] if k else 0
+        cuts[(start + size) // 2] = 5 * k            # in the middle of chunk k: torn
+    for cut, count in sorted(cuts.items()):
+        bag = tmp_path / f"cut{cut}"
+        bag.mkdir()
+        (bag / f"cut{cut}.mcap").write_bytes(data[:cut])
+        with pytest.raises(BagError, match="recover"):
+            read_bag(bag)
+        result = recover_bag(bag)
+        # a torn first chunk takes the channel definitions with it: an empty bag
+        counts = {TOPIC: count} if count else {}
+        assert result.recovered and result.counts == counts, cut
+        if cut in sizes:
+            assert result.discarded_bytes == 0
+        elif count:
+            assert result.discarded_bytes == cut - sizes[count // 5 - 1]
+        assert _payloads(bag) == expected[:count]
+        assert (bag / f"cut{cut}.mcap.truncated").read_bytes() == data[:cut]
+        assert read_bag(bag).counts == counts
+    writer.close()
+
+
+def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
+    bag = tmp_path / "bag"
+    script = textwrap.dedent(f"""
+        import os, signal
+        from rosbags.typesys import Stores, get_typestore
+        from arm_motion.bag import SUITE_TOPICS, BagWriter
+        ts = get_typestore(Stores.ROS2_JAZZY)
+        w = BagWriter({str(bag)!r}, {{"/clock": SUITE_TOPICS["/clock"]}})
+        clock = ts.types["rosgraph_msgs/msg/Clock"]
+        time = ts.types["builtin_interfaces/msg/Time"]
+        for k in range(30):
+            w.write("/clock", k, ts.serialize_cdr(clock(clock=time(sec=k, nanosec=0)),
+                                                  "rosgraph_msgs/msg/Clock"))
+            if k == 19:
+                w.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    recover_bag(bag, keep_original=False)
+    assert sorted(p.name for p in bag.iterdir()) == ["bag.mcap", "metadata.yaml"]
+    np.testing.assert_array_equal(read_bag(bag)["/clock"].clock, np.arange(20.0))
+
+
+def test_read_errors_name_the_bag_and_topic(tmp_path):
+    with pytest.raises(BagError, match="no such bag directory"):
+        read_bag(tmp_path / "missing")
+    writer = BagWriter(tmp_path / "bag", {TOPIC: SUITE_TOPICS[TOPIC]})
+    writer.write(TOPIC, 5, _string(0))
+    writer.close()
+    with pytest.raises(BagError, match=r"bag: no topic /joint_states in the bag \(topics: "
+                                       r"/robot_description\)"):
+        read_bag(tmp_path / "bag")["/joint_states"]
+    with pytest.raises(BagError, match="topic /clock is not in the bag"):
+        read_bag(tmp_path / "bag", topics=["/clock"])
+    with pytest.raises(BagError, match="exists already"):
+        BagWriter(tmp_path / "bag", {TOPIC: SUITE_TOPICS[TOPIC]})
+    with pytest.raises(BagError, match="unknown message type 'std_msgs/msg/Nope'"):
+        BagWriter(tmp_path / "other", {"/x": ("std_msgs/msg/Nope", "reliable")})
+    with pytest.raises(BagError, match="no .mcap file"):
+        recover_bag(tmp_path / "missing")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "empty.mcap").write_bytes(b"")
+    with pytest.raises(BagError, match="nothing was flushed"):
+        recover_bag(empty)
+
+
+def test_joint_state_fields_and_join_by_stamp(tmp_path):
+    types = TYPESTORE.types
+
+    def joint_state(stamp_ns, names, position, effort=()):
+        msg = types["sensor_msgs/msg/JointState"](
+            header=types["std_msgs/msg/Header"](
+                stamp=types["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9,
+                                                           nanosec=stamp_ns % 10**9),
+                frame_id=""),
+            name=names, position=np.array(position, float), velocity=np.array([], float),
+            effort=np.array(effort, float))
+        return TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState")
+
+    ref = "/arm_controller/controller_state/reference"
+    writer = BagWriter(tmp_path / "bag", {"/joint_states": SUITE_TOPICS["/joint_states"],
+                                          ref: SUITE_TOPICS[ref]})
+    # stamp 2 s + 1 ns is sent twice on the state topic: the last one counts in the join
+    for stamp, q in ((1, [1.0, 2.0]), (2_000_000_001, [3.0, 4.0]), (2_000_000_001, [5.0, 6.0]),
+                     (3_000_000_000, [7.0, 8.0])):
+        writer.write("/joint_states", stamp, joint_state(stamp, ["a", "b"], q, [0.5, -0.5]))
+    for stamp in (2_000_000_001, 3_000_000_000, 4_000_000_000):
+        writer.write(ref, stamp, joint_state(stamp, ["b", "a"], [stamp * 1e-9, -1.0]))
+    writer.close()
+    bag = read_bag(tmp_path / "bag")
+    states = bag["/joint_states"]
+    np.testing.assert_array_equal(states.stamp_ns, [1, 2_000_000_001, 2_000_000_001,
+                                                    3_000_000_000])
+    assert np.isnan(states.velocity).all() and states.velocity.shape == (4, 2)
+    tracking = join_tracking(bag)
+    np.testing.assert_array_equal(tracking.t, [2.000000001, 3.0])
+    np.testing.assert_array_equal(tracking.q, [[5.0, 6.0], [7.0, 8.0]])
+    np.testing.assert_array_equal(tracking.q_d, [[-1.0, 2.000000001], [-1.0, 3.0]])
+    np.testing.assert_array_equal(tracking.tau, [[0.5, -0.5], [0.5, -0.5]])
+
+
+def test_inconsistent_joint_names_are_reported(tmp_path):
+    types = TYPESTORE.types
+
+    def joint_state(names):
+        msg = types["sensor_msgs/msg/JointState"](
+            header=types["std_msgs/msg/Header"](
+                stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""),
+            name=names, position=np.zeros(len(names)), velocity=np.zeros(0),
+            effort=np.zeros(0))
+        return TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState")
+
+    writer = BagWriter(tmp_path / "bag", {"/joint_states": SUITE_TOPICS["/joint_states"]})
+    writer.write("/joint_states", 0, joint_state(["a", "b"]))
+    writer.write("/joint_states", 1, joint_state(["a", "c"]))
+    writer.close()
+    with pytest.raises(BagError, match=r"/joint_states: message 1: joint names \['a', 'c'\]"):
+        read_bag(tmp_path / "bag")
