@@ -27,7 +27,7 @@ def validate_gains(kp, kv, n: int) -> tuple[np.ndarray, np.ndarray]:
             raise GainError(f"{name}: expected finite gains, got {array.tolist()}")
         if np.any(array < 0.0):
             i = int(np.argmax(array < 0.0))
-            raise GainError(f"{name}[{i}]: expected a gain >= 0, got {array[i]!r}")
+            raise GainError(f"{name}[{i}]: expected a gain >= 0, got {float(array[i])!r}")
         out.append(array)
     return out[0], out[1]
 

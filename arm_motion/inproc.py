@@ -53,7 +53,7 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
                     initial_velocities=None, integrator: str = "rk4", substeps: int = 1,
                     disturbance: Disturbance | None = None, wrench: FlangeWrench | None = None,
                     controller_knows_wrench: bool = False, gravity: bool = True,
-                    command_delay: int = 0, start_tolerance: float = np.inf,
+                    command_delay: int = 0, hold: str = "zoh", start_tolerance: float = np.inf,
                     on_start_error: str = "accept") -> LoopResult:
     """Run plant and controller for ``duration`` s at ``rate_hz``; returns a LoopResult.
 
@@ -63,7 +63,11 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
     disturbance / wrench: the plant's inputs (see arm_sim.disturbance); the controller's CTC
     adds J^T F_e of the same wrench only when ``controller_knows_wrench``. command_delay: 0
     (lockstep: the command from state k acts over step k) or 1 (realtime-like: over step k+1,
-    with zero torque over step 0). A divergence ends the run early and is returned, not raised.
+    with zero torque over step 0). hold: ``zoh`` (the nodes' sampled loop) or ``continuous``
+    (the law re-evaluated at every integrator stage, the paper's continuous-time Simulink
+    set-up; rk4 only, no delay). start_tolerance / on_start_error: the controller's check of
+    the trajectory's first point (default: none). A divergence ends the run early and is
+    returned, not raised.
     """
     controller_robot = plant_robot if controller_robot is None else controller_robot
     n = plant_robot.n
@@ -80,6 +84,11 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
         controller.set_trajectory(trajectory, start, plant.q)
     if command_delay not in (0, 1):
         raise ValueError(f"command_delay: expected 0 or 1, got {command_delay!r}")
+    if hold not in ("zoh", "continuous"):
+        raise ValueError(f"hold: expected 'zoh' or 'continuous', got {hold!r}")
+    if hold == "continuous" and (command_delay or integrator != "rk4"):
+        raise ValueError("hold: 'continuous' needs integrator 'rk4' and command_delay 0")
+    law_of_state = (lambda s, q, qd: controller.update(s, q, qd).tau)
 
     steps = int(round(duration * rate_hz))
     t = np.empty(steps)
@@ -104,7 +113,10 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
         rows["qd_d"][k] = out.qd_d
         rows["qdd_d"][k] = out.qdd_d
         try:
-            rows["tau_applied"][k] = plant.step(applied_command)
+            if hold == "continuous":
+                rows["tau_applied"][k] = plant.step_continuous(law_of_state)
+            else:
+                rows["tau_applied"][k] = plant.step(applied_command)
         except PlantDivergence as error:
             rows["tau_applied"][k] = plant.last_tau
             divergence = error

@@ -78,6 +78,30 @@ def rk4_step_reference(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wr
     return q, qd
 
 
+def rk4_step_feedback(robot, q: np.ndarray, qd: np.ndarray, torque, wrench: np.ndarray | None,
+                      t: float, dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """RK4 with the torque re-evaluated at every stage: ``torque(t, q, qd)`` -> (n,) N m.
+
+    This is continuous-time control, as the paper's Simulink model has it (no zero-order
+    hold): the loop's only error is the integrator's. For studies, not for the nodes.
+    """
+    fd = robot.forward_dynamics
+    h = dt / substeps
+    half = 0.5 * h
+    for i in range(substeps):
+        s = t + i * h
+        a1 = fd(q, qd, torque(s, q, qd), wrench)
+        q2, v2 = q + half * qd, qd + half * a1
+        a2 = fd(q2, v2, torque(s + half, q2, v2), wrench)
+        q3, v3 = q + half * v2, qd + half * a2
+        a3 = fd(q3, v3, torque(s + half, q3, v3), wrench)
+        q4, v4 = q + h * v3, qd + h * a3
+        a4 = fd(q4, v4, torque(s + h, q4, v4), wrench)
+        q = q + (h / 6.0) * (qd + 2.0 * (v2 + v3) + v4)
+        qd = qd + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+    return q, qd
+
+
 def dop853_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None,
                 dt: float, rtol: float = 1e-12, atol: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
     """Advance (q, qd) by dt s with scipy's DOP853 (adaptive, 8th order) at tight tolerances."""

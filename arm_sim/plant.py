@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from arm_sim.disturbance import Disturbance, FlangeWrench
-from arm_sim.integrate import INTEGRATORS, dop853_step, rk4_step
+from arm_sim.integrate import INTEGRATORS, dop853_step, rk4_step, rk4_step_feedback
 
 NANOSECONDS = 1_000_000_000
 
@@ -140,6 +140,28 @@ class Plant:
             q, qd = rk4_step(self.robot, self.q, self.qd, tau, wrench, self.dt, self.substeps)
         else:
             q, qd = dop853_step(self.robot, self.q, self.qd, tau, wrench, self.dt)
+        self._check(q, qd)
+        self.q, self.qd = q, qd
+        self.k += 1
+        return tau
+
+    def step_continuous(self, law) -> np.ndarray:
+        """One period with the command re-evaluated at every RK4 stage (no hold), as a
+        continuous-time controller would act: torque(s) = sat(law(s, q, qd)) + d(t_k).
+
+        law(t s, q rad, qd rad/s) -> (n,) N m. The disturbance and wrench stay held over the
+        period. Returns the applied torque at t_k. Raises PlantDivergence as ``step``.
+        """
+        d = self.disturbance.torque(self.t)
+        limits = self.effort_limits
+
+        def torque(s, q, qd):
+            return np.clip(law(s, q, qd), -limits, limits) + d
+
+        tau = torque(self.t, self.q, self.qd)
+        self.last_tau = tau
+        q, qd = rk4_step_feedback(self.robot, self.q, self.qd, torque, self.wrench.at(self.t),
+                                  self.t, self.dt, self.substeps)
         self._check(q, qd)
         self.q, self.qd = q, qd
         self.k += 1
