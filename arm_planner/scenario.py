@@ -237,14 +237,14 @@ def _poses(r: "_Reader", waypoints: list) -> tuple[np.ndarray, Rotation]:
         given = [k for k in _ORIENTATION_KEYS if k in w]
         if len(given) != 1:
             r.fail(path, f"exactly one orientation key of {list(_ORIENTATION_KEYS)}",
-                   f"{given or 'none'}")
+                   _Said(given or "none"))
         key = given[0]
         if key == "quaternion_xyzw":
             q = r.vector(w[key], f"{path}.{key}", 4)
             norm = float(np.linalg.norm(q))
             if abs(norm - 1.0) > _QUATERNION_NORM_TOLERANCE:
                 r.fail(f"{path}.{key}", f"a unit quaternion (norm 1 +- "
-                       f"{_QUATERNION_NORM_TOLERANCE:g})", f"{w[key]} with norm {norm:.9g}")
+                       f"{_QUATERNION_NORM_TOLERANCE:g})", _Said(f"{w[key]} with norm {norm:.9g}"))
             quaternions.append(q / norm)
         else:
             angles = r.vector(w[key], f"{path}.{key}", 3)
@@ -258,7 +258,14 @@ def _within_position_limits(r: "_Reader", path: str, q: np.ndarray, robot: Robot
         if limits is not None and not limits[0] <= value <= limits[1]:
             r.fail(f"{path}[{j}] ({robot.joint_names[j]})",
                    f"a position within the joint limits [{limits[0]:.6g}, {limits[1]:.6g}] rad",
-                   f"{value:.6g} rad ({math.degrees(value):.6g} deg)")
+                   _Said(f"{value:.6g} rad ({math.degrees(value):.6g} deg)"))
+
+
+class _Said(str):
+    """A description of what was found, shown as is (a user's value is shown by its repr)."""
+
+    def __repr__(self) -> str:
+        return str(self)
 
 
 class _Reader:
@@ -268,8 +275,7 @@ class _Reader:
         self.source = source
 
     def fail(self, path: str, expected: str, got: Any = None, *, show_got: bool = True):
-        tail = f", got {got!r}" if show_got and not isinstance(got, str) else \
-            (f", got {got}" if show_got else "")
+        tail = f", got {got!r}" if show_got else ""
         raise ScenarioError(f"{self.source}: {path}: expected {expected}{tail}")
 
     def keys(self, value: dict, path: str, allowed: set[str]) -> None:

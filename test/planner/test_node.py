@@ -1,0 +1,198 @@
+"""The planner node over DDS: real processes on the test's own domain, ended by PID.
+
+What the node publishes is compared with the ROS-free core's plan of the same scenario, so the
+node is checked as the thin adapter it should be.
+"""
+import signal
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from arm_planner import load_scenario, plan
+
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+START_TIMEOUT = 30.0  # s: rclpy and numpy import, robot and scenario load on a busy machine
+MESSAGE_TIMEOUT = 10.0
+
+
+class Probe:
+    """The test's own node: subscribes to the planner's outputs and publishes its inputs."""
+
+    def __init__(self, context):
+        self.node = rclpy.create_node("probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.trajectories, self.paths = [], []
+
+    def subscribe(self):
+        self.node.create_subscription(JointTrajectory, "/arm_controller/joint_trajectory",
+                                      self.trajectories.append, LATCHED)
+        self.node.create_subscription(Path, "/arm_planner/planned_path", self.paths.append,
+                                      LATCHED)
+
+    def spin_until(self, condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def probe(ros_context):
+    p = Probe(ros_context)
+    yield p
+    p.close()
+
+
+def seconds(stamp):
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def as_arrays(msg):
+    times = np.array([seconds(p.time_from_start) for p in msg.points])
+    return (times, np.array([p.positions for p in msg.points]),
+            np.array([p.velocities for p in msg.points]),
+            np.array([p.accelerations for p in msg.points]))
+
+
+def test_late_subscriber_receives_the_planned_scenario(launch, probe, robot):
+    planner = launch("planner", parameters={"scenario_file": "scenarios/pick_place.yaml",
+                                            "points_per_segment": 4, "spline": "natural",
+                                            "start_delay": 0.5})
+    assert planner.wait_for_log("published scenario 'pick_place'", START_TIMEOUT), \
+        planner.log_tail()
+    probe.subscribe()  # after the publication: transient local must still deliver it
+    assert probe.spin_until(lambda: probe.trajectories and probe.paths, MESSAGE_TIMEOUT), \
+        planner.log_tail()
+    msg = probe.trajectories[0]
+    expected = plan(load_scenario("pick_place", robot), robot, "natural", 4)
+    times, positions, velocities, accelerations = as_arrays(msg)
+    assert list(msg.joint_names) == robot.joint_names
+    assert seconds(msg.header.stamp) == pytest.approx(0.5, abs=1e-9)
+    assert np.abs(times - expected.times).max() < 1e-9  # nanosecond Duration fields
+    assert np.abs(positions - expected.positions).max() < 1e-12
+    assert np.abs(velocities - expected.velocities).max() < 1e-12
+    assert np.abs(accelerations - expected.accelerations).max() < 1e-12
+    path = probe.paths[0]
+    assert path.header.frame_id == "base_link" and len(path.poses) == len(times)
+    for item, q in zip(path.poses, expected.positions):
+        p = item.pose.position
+        assert np.abs([p.x, p.y, p.z] - robot.fkine(q)[:3, 3]).max() < 1e-9
+    assert planner.poll() is None
+
+
+def joint_state(names, positions, stamp):
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int(round(stamp % 1 * 1e9))
+    msg.name = list(names)
+    msg.position = [float(x) for x in positions]
+    return msg
+
+
+def cartesian_path(poses, frame="base_link"):
+    """poses: (time s, position m, quaternion xyzw)."""
+    msg = Path()
+    msg.header.frame_id = frame
+    for t, position, quaternion in poses:
+        item = PoseStamped()
+        item.header.frame_id = frame
+        item.header.stamp.sec, item.header.stamp.nanosec = int(t), int(round(t % 1 * 1e9))
+        item.pose.position.x, item.pose.position.y, item.pose.position.z = position
+        (item.pose.orientation.x, item.pose.orientation.y, item.pose.orientation.z,
+         item.pose.orientation.w) = quaternion
+        msg.poses.append(item)
+    return msg
+
+
+DOWN = (1.0, 0.0, 0.0, 0.0)  # tool pointing down: Rx(pi)
+
+
+def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launch, probe, robot):
+    planner = launch("planner", parameters={"scenario_file": "step", "replan_lead": 0.25})
+    assert planner.wait_for_log("published scenario 'step'", START_TIMEOUT), planner.log_tail()
+    probe.subscribe()
+    assert probe.spin_until(lambda: probe.trajectories, MESSAGE_TIMEOUT), planner.log_tail()
+    assert len(probe.trajectories[0].points) == 1  # the step: one point held from t = 0
+    state_pub = probe.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    path_pub = probe.node.create_publisher(Path, "/arm_planner/cartesian_path", RELIABLE)
+    assert probe.spin_until(lambda: path_pub.get_subscription_count() > 0 and
+                            state_pub.get_subscription_count() > 0, MESSAGE_TIMEOUT)
+
+    good = [(1.0, (0.5, -0.1, -0.3), DOWN), (2.0, (0.5, 0.1, -0.3), DOWN)]
+    # no joint state yet: rejected
+    path_pub.publish(cartesian_path(good))
+    assert planner.wait_for_log("rejected: no /joint_states received yet", MESSAGE_TIMEOUT), \
+        planner.log_tail()
+    q_now = np.radians([10, -20, 40, 0, -30, 5])
+    # published again before each path: the node keeps only the latest (best effort, depth 1)
+    state = joint_state(reversed(robot.joint_names), q_now[::-1], 3.5)  # order by name
+    state_pub.publish(state)
+    bad = [
+        (cartesian_path([good[1], good[0]]), "pose 1: time: expected a time greater than pose 0's"),
+        (cartesian_path(good, frame="map"), "header.frame_id: expected 'base_link', got 'map'"),
+        (cartesian_path([(1.0, (0.5, 0.0, -0.3), (0.0, 0.0, 0.0, 0.0))]),
+         "poses[0].pose.orientation: expected a unit quaternion"),
+        (cartesian_path([(1.0, (1.5, 0.0, -0.3), DOWN)]), "no IK solution: wrist centre"),
+        (Path(), "poses: expected at least one pose, got none"),
+    ]
+    for msg, reason in bad:
+        state_pub.publish(state)
+        probe.spin_until(lambda: False, 0.1)
+        path_pub.publish(msg)
+        assert probe.spin_until(lambda: reason in planner.log_path.read_text(), MESSAGE_TIMEOUT), \
+            (reason, planner.log_tail())
+    probe.spin_until(lambda: False, 0.3)  # anything published for a bad path would arrive now
+    assert len(probe.trajectories) == 1 and planner.poll() is None
+
+    path_pub.publish(cartesian_path(good))
+    assert probe.spin_until(lambda: len(probe.trajectories) == 2, MESSAGE_TIMEOUT), \
+        planner.log_tail()
+    msg = probe.trajectories[1]
+    times, positions, velocities, _ = as_arrays(msg)
+    assert seconds(msg.header.stamp) == pytest.approx(3.5 + 0.25, abs=1e-9)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(2.0, abs=1e-9)
+    assert np.abs(positions[0] - q_now).max() < 1e-12  # starts from the current state
+    assert np.abs(velocities[[0, -1]]).max() < 1e-12   # clamped: at rest at both ends
+    end = robot.fkine(positions[-1])
+    assert np.abs(end[:3, 3] - [0.5, 0.1, -0.3]).max() < 1e-9
+    assert np.abs(end[:3, :3] - np.diag([1.0, -1.0, -1.0])).max() < 1e-9
+    assert planner.poll() is None
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_ends_the_node_cleanly(launch, sig):
+    planner = launch("planner", parameters={"scenario_file": "step"})
+    assert planner.wait_for_log("published scenario", START_TIMEOUT), planner.log_tail()
+    planner.signal(sig)
+    assert planner.wait(10.0) == 0, planner.log_tail()
+    assert "Traceback" not in planner.log_path.read_text()
+
+
+def test_bad_scenario_file_is_one_named_error_and_exit_1(launch, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"type": "joint", "duration": 2.0, "waypoints": [
+        {"time": 0.0, "positions": [0.0] * 6}, {"time": 0.0, "positions": [0.1] * 6}]}))
+    planner = launch("planner", parameters={"scenario_file": str(bad)})
+    assert planner.wait(START_TIMEOUT) == 1, planner.log_tail()
+    text = planner.log_path.read_text()
+    assert f"{bad}: waypoints[1].time: expected a time greater than waypoints[0].time" in text
+    assert "Traceback" not in text
