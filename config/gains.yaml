@@ -2,11 +2,12 @@
 # SI units and radians. Paths are absolute or relative to this config/ folder; "" = default.
 arm_planner:
   ros__parameters:
-    scenario_file: scenarios/pick_place.yaml
-    spline: clamped
-    points_per_segment: 10
+    scenario_file: scenarios/pick_place.yaml   # or a bare name (step); "" = replans only
+    spline: clamped                # clamped (at rest at both ends) | natural (paper: qdd = 0)
+    points_per_segment: 10         # via-point steps per Cartesian segment
     robot_description_file: ""
-    start_delay: 0.0
+    start_delay: 0.0               # s, sim time of the initial trajectory's time zero
+    replan_lead: 0.1               # s, a replan starts this long after the latest /joint_states
 
 arm_controller:
   ros__parameters:
