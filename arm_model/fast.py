@@ -8,13 +8,13 @@ momentum is a pure moment on link i-1, and joint i carries k_r I_m times its
 axial acceleration through the gear. Motor stator masses are lumped into the
 link that carries them (``lumped_links``).
 
-The inertia matrix is assembled column by column from the same recursion
-(qd = 0, g = 0, qdd = e_j), and forward dynamics solves B qdd = tau - N by
-Cholesky.
+The inertia matrix is assembled from the bodies' Jacobians (eq. 18, the rotors
+as rank-one terms), and forward dynamics solves B qdd = tau - N by Cholesky.
 
-Array layout (the "model" of each call, built once by ``arm_model.Robot``):
-dh (n, 4) [a, alpha, d, offset]; mass (n,); com (n, 3) in frame i;
-inertia (n, 3, 3) about com, frame-i axes; rotor (n,) kg m^2; ratio (n,).
+The constant model is one flat vector (``pack``), built once by ``arm_model.Robot``:
+dh (n, 4) [a, alpha, d, offset]; mass (n,) kg; com (n, 3) m in frame i;
+inertia (n, 3, 3) kg m^2 about com, frame-i axes; rotor (n,) kg m^2; ratio (n,);
+viscous (n,) N m s/rad; coulomb (n,) N m; gravity (3,) m/s^2 base frame.
 """
 from __future__ import annotations
 
@@ -71,8 +71,25 @@ def _link_rotations(dh, q, rot, pos):
 
 
 @njit(cache=True)
+def _workspace(n):
+    """Scratch arrays of one recursion (the per-call "data" of the Model/Data split),
+    carved from one buffer because each allocation costs more than the arithmetic."""
+    buffer = np.zeros(3 * (n + 1) * 3 + 3 * n + n + 3 * n + 27)
+    k = 3 * (n + 1)
+    w = buffer[0:k].reshape((n + 1, 3))
+    wd = buffer[k:2 * k].reshape((n + 1, 3))
+    acc = buffer[2 * k:3 * k].reshape((n + 1, 3))
+    k0 = 3 * k
+    ac = buffer[k0:k0 + 3 * n].reshape((n, 3))
+    spin_rate = buffer[k0 + 3 * n:k0 + 4 * n]
+    rotor_moment = buffer[k0 + 4 * n:k0 + 7 * n].reshape((n, 3))
+    vectors = buffer[k0 + 7 * n:k0 + 7 * n + 27].reshape((9, 3))
+    return w, wd, acc, ac, spin_rate, rotor_moment, vectors
+
+
+@njit(cache=True)
 def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
-          tip_moment, tau):
+          tip_moment, tau, work):
     """Newton-Euler recursion given precomputed rotations.
 
     base_accel: (3,) acceleration of the base origin, base frame (= -g for gravity).
@@ -80,17 +97,11 @@ def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, t
     moment about the flange origin, in the flange frame. Writes tau (n,).
     """
     n = qd.shape[0]
-    w = np.zeros((n + 1, 3))
-    wd = np.zeros((n + 1, 3))
-    acc = np.zeros((n + 1, 3))
+    w, wd, acc, ac, spin_rate, rotor_moment, vectors = work
+    w[0, :] = 0.0
+    wd[0, :] = 0.0
     acc[0, :] = base_accel
-    ac = np.zeros((n, 3))
-    spin_rate = np.zeros(n)
-    rotor_moment = np.zeros((n, 3))  # moment of rotor i on its carrier, frame i-1
-    tmp = np.zeros(3)
-    tmp2 = np.zeros(3)
-    v = np.zeros(3)
-    vd = np.zeros(3)
+    tmp, tmp2, v, vd = vectors[0], vectors[1], vectors[2], vectors[3]
     for i in range(n):
         # rotor i on link i-1 (frame i): spin s = w.z + k qd, axial rate sd
         s = w[i, 2] + ratio[i] * qd[i]
@@ -122,14 +133,10 @@ def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, t
         for r in range(3):
             ac[i, r] = acc[i + 1, r] + tmp[r] + tmp2[r]
 
-    f_next = np.empty(3)
-    n_next = np.empty(3)
+    f_next, n_next, force, moment, arm = vectors[4], vectors[5], vectors[6], vectors[7], vectors[8]
     f_next[:] = tip_force
     n_next[:] = tip_moment
-    force = np.zeros(3)
-    moment = np.zeros(3)
-    arm = np.zeros(3)
-    iw = np.zeros(3)
+    iw = tmp2
     for i in range(n - 1, -1, -1):
         m = mass[i]
         for r in range(3):
@@ -164,88 +171,166 @@ def _tip_wrench(rot, wrench, tip_force, tip_moment):
     """Express a base-frame wrench (6,) in the flange frame."""
     n = rot.shape[0]
     total = np.eye(3)
-    for i in range(n):
-        total = total @ rot[i]
+    step = np.empty((3, 3))
+    for i in range(n):  # R(0, n) by hand: numba's @ on 3x3 goes through BLAS, ~1 us a call
+        for r in range(3):
+            for c in range(3):
+                step[r, c] = (total[r, 0] * rot[i, 0, c] + total[r, 1] * rot[i, 1, c]
+                              + total[r, 2] * rot[i, 2, c])
+        total[:, :] = step
     for r in range(3):
         tip_force[r] = total[0, r] * wrench[0] + total[1, r] * wrench[1] + total[2, r] * wrench[2]
         tip_moment[r] = total[0, r] * wrench[3] + total[1, r] * wrench[4] + total[2, r] * wrench[5]
 
 
+def pack(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity) -> np.ndarray:
+    """All constant model arrays in one flat vector: one argument to each compiled call,
+    because numba's dispatch cost grows with the number of arguments."""
+    return np.concatenate([np.ravel(x) for x in (dh, mass, com, inertia, rotor, ratio, viscous,
+                                                 coulomb, gravity)]).astype(float)
+
+
 @njit(cache=True)
-def _inertia_columns(dh, mass, com, inertia, rotor, ratio, rot, pos, out):
-    n = out.shape[0]
-    zero3 = np.zeros(3)
-    zero = np.zeros(n)
-    unit = np.zeros(n)
-    column = np.zeros(n)
-    for j in range(n):
-        unit[:] = 0.0
-        unit[j] = 1.0
-        _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, zero, unit, zero3, zero3, zero3,
-              column)
-        out[:, j] = column
-    # symmetrise the round-off so Cholesky sees an exactly symmetric matrix
+def _unpack(params, n):
+    k = 0
+    dh = params[k:k + 4 * n].reshape((n, 4))
+    k += 4 * n
+    mass = params[k:k + n]
+    k += n
+    com = params[k:k + 3 * n].reshape((n, 3))
+    k += 3 * n
+    inertia = params[k:k + 9 * n].reshape((n, 3, 3))
+    k += 9 * n
+    rotor = params[k:k + n]
+    ratio = params[k + n:k + 2 * n]
+    viscous = params[k + 2 * n:k + 3 * n]
+    coulomb = params[k + 3 * n:k + 4 * n]
+    gravity = params[k + 4 * n:k + 4 * n + 3]
+    return dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity
+
+
+@njit(cache=True)
+def _bias(params, q, qd, wrench, rot, pos, work, out):
+    """N(q, qd) = C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out``."""
+    n = q.shape[0]
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    tip_force = np.empty(3)
+    tip_moment = np.empty(3)
+    _tip_wrench(rot, wrench, tip_force, tip_moment)
+    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, np.zeros(n), -gravity, tip_force,
+          tip_moment, out, work)
     for i in range(n):
-        for j in range(i):
-            avg = 0.5 * (out[i, j] + out[j, i])
-            out[i, j] = avg
-            out[j, i] = avg
+        out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
 
 
 @njit(cache=True)
-def inverse_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity,
-                     q, qd, qdd, wrench):
-    """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e (paper eq. 30), (n,) N m.
+def _inertia_from_frames(params, poses, out):
+    """B(q) = sum over lumped links of m Jp^T Jp + Jo^T (R I R^T) Jo, plus for each rotor
+    I_m u u^T with u_j = z_k . z_j (j < k) and u_k = k_r (eq. 18 with axial rotors)."""
+    n = out.shape[0]
+    _, mass, com, inertia, rotor, ratio, _, _, _ = _unpack(params, n)
+    out[:, :] = 0.0
+    jp = np.empty((3, n))
+    jo = np.empty((3, n))
+    centre = np.empty(3)
+    world = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    u = np.empty(n)
+    for i in range(n):
+        pose = poses[i + 1]
+        for r in range(3):
+            centre[r] = pose[r, 3] + pose[r, 0] * com[i, 0] + pose[r, 1] * com[i, 1] \
+                + pose[r, 2] * com[i, 2]
+        for r in range(3):  # R I R^T
+            for c in range(3):
+                tmp[r, c] = pose[r, 0] * inertia[i, 0, c] + pose[r, 1] * inertia[i, 1, c] \
+                    + pose[r, 2] * inertia[i, 2, c]
+        for r in range(3):
+            for c in range(3):
+                world[r, c] = tmp[r, 0] * pose[c, 0] + tmp[r, 1] * pose[c, 1] + tmp[r, 2] * pose[c, 2]
+        for j in range(i + 1):
+            z = poses[j, :3, 2]
+            dx = centre[0] - poses[j, 0, 3]
+            dy = centre[1] - poses[j, 1, 3]
+            dz = centre[2] - poses[j, 2, 3]
+            jp[0, j] = z[1] * dz - z[2] * dy
+            jp[1, j] = z[2] * dx - z[0] * dz
+            jp[2, j] = z[0] * dy - z[1] * dx
+            jo[0, j] = z[0]
+            jo[1, j] = z[1]
+            jo[2, j] = z[2]
+        m = mass[i]
+        for a in range(i + 1):
+            iw0 = world[0, 0] * jo[0, a] + world[0, 1] * jo[1, a] + world[0, 2] * jo[2, a]
+            iw1 = world[1, 0] * jo[0, a] + world[1, 1] * jo[1, a] + world[1, 2] * jo[2, a]
+            iw2 = world[2, 0] * jo[0, a] + world[2, 1] * jo[1, a] + world[2, 2] * jo[2, a]
+            for b in range(a + 1):
+                value = m * (jp[0, a] * jp[0, b] + jp[1, a] * jp[1, b] + jp[2, a] * jp[2, b]) \
+                    + iw0 * jo[0, b] + iw1 * jo[1, b] + iw2 * jo[2, b]
+                out[a, b] += value
+    for k in range(n):  # rotor k spins about z of frame k (its carrier, link k-1)
+        axis = poses[k, :3, 2]
+        for j in range(k):
+            u[j] = axis[0] * poses[j, 0, 2] + axis[1] * poses[j, 1, 2] + axis[2] * poses[j, 2, 2]
+        u[k] = ratio[k]
+        for a in range(k + 1):
+            for b in range(a + 1):
+                out[a, b] += rotor[k] * u[a] * u[b]
+    for a in range(n):
+        for b in range(a):
+            out[b, a] = out[a, b]
 
-    gravity: (3,) m/s^2 base frame; wrench: (6,) N, N m, base frame, exerted by the
-    flange on the environment, moment about the flange origin.
-    """
+
+@njit(cache=True)
+def _geometry(params, q):
     n = q.shape[0]
     rot = np.empty((n, 3, 3))
     pos = np.empty((n, 3))
-    _link_rotations(dh, q, rot, pos)
-    tip_force = np.zeros(3)
-    tip_moment = np.zeros(3)
+    _link_rotations(params[:4 * n].reshape((n, 4)), q, rot, pos)
+    return rot, pos
+
+
+@njit(cache=True)
+def inverse_dynamics(params, q, qd, qdd, wrench):
+    """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e (paper eq. 30), (n,) N m.
+
+    params: ``pack(...)`` of the model; wrench: (6,) N, N m, base frame, exerted by
+    the flange on the environment, moment about the flange origin.
+    """
+    n = q.shape[0]
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    rot, pos = _geometry(params, q)
+    tip_force = np.empty(3)
+    tip_moment = np.empty(3)
     _tip_wrench(rot, wrench, tip_force, tip_moment)
     tau = np.empty(n)
     _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, -gravity, tip_force,
-          tip_moment, tau)
+          tip_moment, tau, _workspace(n))
     for i in range(n):
         tau[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
     return tau
 
 
 @njit(cache=True)
-def inertia_matrix(dh, mass, com, inertia, rotor, ratio, q):
+def inertia_matrix(params, q):
     """B(q), (n, n) kg m^2."""
     n = q.shape[0]
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    _link_rotations(dh, q, rot, pos)
     out = np.empty((n, n))
-    _inertia_columns(dh, mass, com, inertia, rotor, ratio, rot, pos, out)
+    _inertia_from_frames(params, frames(params, q), out)
     return out
 
 
 @njit(cache=True)
-def forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity,
-                     q, qd, tau, wrench):
+def forward_dynamics(params, q, qd, tau, wrench):
     """qdd = B^-1 (tau - N) by Cholesky, (n,) rad/s^2 (paper eq. 32)."""
     n = q.shape[0]
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    _link_rotations(dh, q, rot, pos)
-    tip_force = np.zeros(3)
-    tip_moment = np.zeros(3)
-    _tip_wrench(rot, wrench, tip_force, tip_moment)
+    rot, pos = _geometry(params, q)
+    work = _workspace(n)
     bias = np.empty(n)
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, np.zeros(n), -gravity, tip_force,
-          tip_moment, bias)
+    _bias(params, q, qd, wrench, rot, pos, work, bias)
     b = np.empty((n, n))
-    _inertia_columns(dh, mass, com, inertia, rotor, ratio, rot, pos, b)
-    rhs = np.empty(n)
-    for i in range(n):
-        rhs[i] = tau[i] - bias[i] - viscous[i] * qd[i] - coulomb[i] * np.sign(qd[i])
+    _inertia_from_frames(params, _frames_from_geometry(rot, pos), b)
+    rhs = tau - bias
     # Cholesky B = L L^T, then two triangular solves
     low = np.zeros((n, n))
     for i in range(n):
@@ -272,3 +357,112 @@ def forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gra
             acc -= low[k, i] * x[k]
         x[i] = acc / low[i, i]
     return x
+
+
+@njit(cache=True)
+def frames(params, q):
+    """Poses of DH frames 0..n in the base frame, (n+1, 4, 4)."""
+    rot, pos = _geometry(params, q)
+    return _frames_from_geometry(rot, pos)
+
+
+@njit(cache=True)
+def _frames_from_geometry(rot, pos):
+    n = rot.shape[0]
+    out = np.zeros((n + 1, 4, 4))
+    for r in range(4):
+        out[0, r, r] = 1.0
+    for i in range(n):
+        out[i + 1, 3, 3] = 1.0
+        for r in range(3):
+            for c in range(3):
+                out[i + 1, r, c] = (out[i, r, 0] * rot[i, 0, c] + out[i, r, 1] * rot[i, 1, c]
+                                    + out[i, r, 2] * rot[i, 2, c])
+            # O_i = O_{i-1} + R_{0,i} pos_i (pos is expressed in frame i)
+            out[i + 1, r, 3] = out[i, r, 3] + (out[i + 1, r, 0] * pos[i, 0]
+                                               + out[i + 1, r, 1] * pos[i, 1]
+                                               + out[i + 1, r, 2] * pos[i, 2])
+    return out
+
+
+@njit(cache=True)
+def jacobian(params, q):
+    """Geometric Jacobian at the flange origin, base frame, (6, n), linear rows first."""
+    n = q.shape[0]
+    poses = frames(params, q)
+    out = np.empty((6, n))
+    tip = poses[n, :3, 3]
+    for j in range(n):
+        z = poses[j, :3, 2]
+        d = tip - poses[j, :3, 3]
+        out[0, j] = z[1] * d[2] - z[2] * d[1]
+        out[1, j] = z[2] * d[0] - z[0] * d[2]
+        out[2, j] = z[0] * d[1] - z[1] * d[0]
+        out[3, j] = z[0]
+        out[4, j] = z[1]
+        out[5, j] = z[2]
+    return out
+
+
+@njit(cache=True)
+def _wrist_centre_jacobian(params, q_arm, centre, jac):
+    """Wrist centre O3 + d4 z3 (3,) m and its Jacobian in q1..q3 (3, 3), base frame."""
+    n = q_arm.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    _link_rotations(params[:4 * n].reshape((n, 4)), q_arm, rot, pos)
+    poses = _frames_from_geometry(rot, pos)
+    d4 = params[4 * 3 + 2]
+    for r in range(3):
+        centre[r] = poses[3, r, 3] + d4 * poses[3, r, 2]
+    for j in range(3):
+        z = poses[j, :3, 2]
+        dx = centre[0] - poses[j, 0, 3]
+        dy = centre[1] - poses[j, 1, 3]
+        dz = centre[2] - poses[j, 2, 3]
+        jac[0, j] = z[1] * dz - z[2] * dy
+        jac[1, j] = z[2] * dx - z[0] * dz
+        jac[2, j] = z[0] * dy - z[1] * dx
+
+
+@njit(cache=True)
+def solve_wrist_position(params, target, seed, tolerance, max_step, max_iterations):
+    """Compiled twin of ``kinematics.solve_wrist_position`` (same damped Newton-Raphson).
+
+    Returns (q1..q3 (3,) rad, distance m of the reached wrist centre from target)."""
+    q = seed.copy()
+    centre = np.empty(3)
+    jac = np.empty((3, 3))
+    _wrist_centre_jacobian(params, q, centre, jac)
+    residual = centre - target
+    error = residual @ residual
+    damping = 1e-9
+    trial_centre = np.empty(3)
+    trial_jac = np.empty((3, 3))
+    for _ in range(max_iterations):
+        if error < tolerance * tolerance:
+            break
+        jtj = jac.T @ jac
+        scale = damping * ((jtj[0, 0] + jtj[1, 1] + jtj[2, 2]) / 3.0 + 1e-12)
+        for r in range(3):
+            jtj[r, r] += scale
+        step = -np.linalg.solve(jtj, jac.T @ residual)
+        norm = np.sqrt(step @ step)
+        if norm > max_step:
+            step *= max_step / norm
+        trial = q + step
+        _wrist_centre_jacobian(params, trial, trial_centre, trial_jac)
+        trial_residual = trial_centre - target
+        trial_error = trial_residual @ trial_residual
+        if trial_error < error:
+            q = trial
+            jac[:, :] = trial_jac
+            centre[:] = trial_centre
+            residual = trial_residual
+            error = trial_error
+            damping = max(damping * 0.1, 1e-12)
+        else:
+            damping *= 10.0
+            if damping > 1e6:
+                break
+    return q, np.sqrt(error)

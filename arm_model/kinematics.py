@@ -13,9 +13,9 @@ from arm_model.errors import IKError
 
 # Below this |sin q5| the wrist is singular: q4 and q6 act about the same axis.
 WRIST_SINGULAR_SIN = 1e-9
-_POSITION_TOLERANCE_M = 1e-13
-_MAX_NEWTON_STEP_RAD = 0.5
-_MAX_NEWTON_ITERATIONS = 200
+POSITION_TOLERANCE_M = 1e-13
+MAX_NEWTON_STEP_RAD = 0.5
+MAX_NEWTON_ITERATIONS = 200
 
 
 def dh_transform(a: float, alpha: float, d: float, theta: float) -> np.ndarray:
@@ -85,27 +85,28 @@ def _wrist_position(dh: np.ndarray, q_arm: np.ndarray) -> tuple[np.ndarray, np.n
     return centre, jac
 
 
-def solve_wrist_position(dh: np.ndarray, target: np.ndarray, seed: np.ndarray) -> np.ndarray:
+def solve_wrist_position(dh: np.ndarray, target: np.ndarray,
+                         seed: np.ndarray) -> tuple[np.ndarray, float]:
     """Newton-Raphson for q1..q3 placing the wrist centre at ``target`` (3,) m.
 
     Paper eq. (4), q <- q - J^-1 f, made robust by Levenberg-Marquardt damping and
     a bounded step so it converges from far seeds and stops at the closest point
-    when the target is outside the workspace. Raises IKError with that distance.
+    when the target is outside the workspace. Returns (q1..q3 rad, distance m left).
     """
     q = np.array(seed, dtype=float)
     centre, jac = _wrist_position(dh, q)
     residual = centre - target
     error = float(residual @ residual)
     damping = 1e-9
-    for _ in range(_MAX_NEWTON_ITERATIONS):
-        if error < _POSITION_TOLERANCE_M ** 2:
-            return q
+    for _ in range(MAX_NEWTON_ITERATIONS):
+        if error < POSITION_TOLERANCE_M ** 2:
+            break
         jtj = jac.T @ jac
         step = -np.linalg.solve(jtj + damping * (np.trace(jtj) / 3.0 + 1e-12) * np.eye(3),
                                 jac.T @ residual)
         norm = float(np.linalg.norm(step))
-        if norm > _MAX_NEWTON_STEP_RAD:
-            step *= _MAX_NEWTON_STEP_RAD / norm
+        if norm > MAX_NEWTON_STEP_RAD:
+            step *= MAX_NEWTON_STEP_RAD / norm
         trial = q + step
         trial_centre, trial_jac = _wrist_position(dh, trial)
         trial_residual = trial_centre - target
@@ -117,7 +118,11 @@ def solve_wrist_position(dh: np.ndarray, target: np.ndarray, seed: np.ndarray) -
             damping *= 10.0
             if damping > 1e6:
                 break
-    distance = math.sqrt(error)
+    return q, math.sqrt(error)
+
+
+def _reach(solver, dh, target, seed) -> np.ndarray:
+    q, distance = solver(dh, target, seed)
     if distance < 1e-9:
         return q
     raise IKError(f"wrist centre {np.round(target, 6).tolist()} m is unreachable: "
@@ -140,10 +145,11 @@ def wrist_euler_zyz(rotation: np.ndarray) -> tuple[float, float, float, float]:
 
 def _nearest_turn(angle: float, seed: float, limits: tuple[float, float] | None) -> float | None:
     """angle + 2 pi k nearest ``seed`` within ``limits``; None if no turn fits."""
-    base = angle + 2.0 * math.pi * round((seed - angle) / (2.0 * math.pi))
-    candidates = [base + 2.0 * math.pi * k for k in (0, -1, 1, -2, 2)]
-    if limits is not None:
-        candidates = [c for c in candidates if limits[0] <= c <= limits[1]]
+    turn = 2.0 * math.pi
+    base = float(angle) + turn * round((float(seed) - float(angle)) / turn)
+    if limits is None or limits[0] <= base <= limits[1]:
+        return base
+    candidates = [base + turn * k for k in (-1, 1, -2, 2) if limits[0] <= base + turn * k <= limits[1]]
     return min(candidates, key=lambda c: abs(c - seed), default=None)
 
 
@@ -192,15 +198,15 @@ def _wrap_arm(q_arm, seed, limits):
     return None if any(w is None for w in wrapped) else np.array(wrapped)
 
 
-def _arm_within_limits(dh, target, seed, limits) -> np.ndarray:
+def _arm_within_limits(solver, dh, target, seed, limits) -> np.ndarray:
     """q1..q3 reaching the wrist centre inside the limits, the branch nearest the seed."""
-    first = solve_wrist_position(dh, target, seed)
+    first = _reach(solver, dh, target, seed)
     wrapped = _wrap_arm(first, seed, limits)
     if wrapped is not None:
         return wrapped
     candidates = []
     for restart in _BRANCH_RESTARTS:
-        other = _wrap_arm(solve_wrist_position(dh, target, first + restart), seed, limits)
+        other = _wrap_arm(_reach(solver, dh, target, first + restart), seed, limits)
         if other is not None:
             candidates.append(other)
     if not candidates:
@@ -211,9 +217,13 @@ def _arm_within_limits(dh, target, seed, limits) -> np.ndarray:
 
 
 def ikine(dh: np.ndarray, pose: np.ndarray, seed: np.ndarray,
-          limits: list[tuple[float, float] | None]) -> np.ndarray:
+          limits: list[tuple[float, float] | None], solver=solve_wrist_position,
+          frames_of=frames) -> np.ndarray:
     """Joint vector (6,) rad reaching the flange pose (4x4, base frame), the branch nearest ``seed``.
 
+    ``solver(dh, target, seed) -> (q1..q3, distance)`` is the wrist-position
+    Newton-Raphson (this module's, or the compiled twin in arm_model.fast);
+    ``frames_of(dh, q)`` gives the frames 0..len(q) (``frames`` or its compiled twin).
     Raises IKError when the pose is unreachable or no solution fits the joint limits.
     """
     pose = np.asarray(pose, dtype=float)
@@ -224,8 +234,8 @@ def ikine(dh: np.ndarray, pose: np.ndarray, seed: np.ndarray,
         raise IKError("pose rotation is not orthonormal with determinant +1")
     sign = check_spherical_wrist(dh)
     seed = np.asarray(seed, dtype=float)
-    q_arm = _arm_within_limits(dh, wrist_centre(dh, pose), seed[:3], limits[:3])
-    r03 = frames(dh[:3], q_arm)[3, :3, :3]
+    q_arm = _arm_within_limits(solver, dh, wrist_centre(dh, pose), seed[:3], limits[:3])
+    r03 = frames_of(dh, q_arm)[3, :3, :3]
     wrist = solve_wrist_orientation(dh, sign, r03.T @ rotation, seed[3:], limits[3:])
     if not wrist:
         raise IKError("no wrist solution (q4, q5, q6) fits the joint limits")

@@ -33,7 +33,9 @@ class Robot:
     source: str = "<memory>"
     # derived arrays, computed once (the "model" arrays of the fast path)
     dh: np.ndarray = field(init=False, repr=False)
-    _dynamics: tuple = field(init=False, repr=False)
+    _params: np.ndarray = field(init=False, repr=False)
+    _viscous: np.ndarray = field(init=False, repr=False)
+    _coulomb: np.ndarray = field(init=False, repr=False)
     _bodies: list = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -42,12 +44,11 @@ class Robot:
         setattr_(self, "dh", _frozen([[j.dh.a, j.dh.alpha, j.dh.d, j.dh.offset]
                                       for j in self.joints]))
         mass, com, tensor = fast.lumped_links(self.joints)
-        setattr_(self, "_dynamics", tuple(_frozen(x) for x in (
-            self.dh, mass, com, tensor,
-            [j.motor.rotor_inertia for j in self.joints],
-            [j.motor.gear_ratio for j in self.joints],
-            [j.friction.viscous for j in self.joints],
-            [j.friction.coulomb for j in self.joints],
+        setattr_(self, "_viscous", _frozen([j.friction.viscous for j in self.joints]))
+        setattr_(self, "_coulomb", _frozen([j.friction.coulomb for j in self.joints]))
+        setattr_(self, "_params", _frozen(fast.pack(
+            self.dh, mass, com, tensor, [j.motor.rotor_inertia for j in self.joints],
+            [j.motor.gear_ratio for j in self.joints], self._viscous, self._coulomb,
             self.gravity_vector)))
         setattr_(self, "_bodies", lagrange.bodies(self.joints))
 
@@ -98,18 +99,22 @@ class Robot:
         """Links and motors as the rigid bodies of the paper's eq. (18)."""
         return self._bodies
 
+    @staticmethod
+    def _vector(x) -> np.ndarray:
+        return np.ascontiguousarray(x, dtype=float)
+
     # -- kinematics ---------------------------------------------------------
     def fkine(self, q) -> np.ndarray:
         """4x4 pose of the flange (DH frame n) in the base frame."""
-        return kinematics.fkine(self.dh, np.asarray(q, dtype=float))
+        return fast.frames(self._params, self._vector(q))[-1]
 
     def frames(self, q) -> np.ndarray:
         """(n+1, 4, 4) poses of DH frames 0..n in the base frame."""
-        return kinematics.frames(self.dh, np.asarray(q, dtype=float))
+        return fast.frames(self._params, self._vector(q))
 
     def jacobian(self, q) -> np.ndarray:
         """(6, n) geometric Jacobian at the flange origin, base frame, linear rows first."""
-        return kinematics.jacobian(self.dh, np.asarray(q, dtype=float))
+        return fast.jacobian(self._params, self._vector(q))
 
     def ikine(self, pose, q0=None) -> np.ndarray:
         """Joint vector reaching ``pose`` (4x4), the branch nearest q0 (default: zeros).
@@ -118,15 +123,19 @@ class Robot:
         wrist. Raises IKError when unreachable or outside the joint limits.
         """
         seed = np.zeros(self.n) if q0 is None else np.asarray(q0, dtype=float)
-        return kinematics.ikine(self.dh, pose, seed, self.position_limits)
+        return kinematics.ikine(self.dh, pose, seed, self.position_limits, self._wrist_solver,
+                                 lambda _dh, q_arm: fast.frames(self._params, q_arm))
+
+    def _wrist_solver(self, _dh, target, seed):
+        return fast.solve_wrist_position(self._params, self._vector(target), self._vector(seed),
+                                         kinematics.POSITION_TOLERANCE_M,
+                                         kinematics.MAX_NEWTON_STEP_RAD,
+                                         kinematics.MAX_NEWTON_ITERATIONS)
 
     # -- dynamics (fast path) -----------------------------------------------
-    def _vector(self, x) -> np.ndarray:
-        return np.ascontiguousarray(x, dtype=float)
-
     def inertia(self, q) -> np.ndarray:
         """B(q), (n, n) kg m^2, paper eq. (18)."""
-        return fast.inertia_matrix(*self._dynamics[:6], self._vector(q))
+        return fast.inertia_matrix(self._params, self._vector(q))
 
     def coriolis(self, q, qd) -> np.ndarray:
         """C(q, qd), (n, n), Christoffel form: C qd is the Coriolis/centrifugal torque (eq. 27-28)."""
@@ -135,12 +144,12 @@ class Robot:
     def gravity(self, q) -> np.ndarray:
         """G(q), (n,) N m, paper eq. (29)."""
         zero = np.zeros(self.n)
-        return fast.inverse_dynamics(*self._dynamics, self._vector(q), zero, zero, _NO_WRENCH)
+        return fast.inverse_dynamics(self._params, self._vector(q), zero, zero, _NO_WRENCH)
 
     def friction(self, qd) -> np.ndarray:
         """Fv qd + Fs sgn(qd), (n,) N m."""
         qd = self._vector(qd)
-        return self._dynamics[6] * qd + self._dynamics[7] * np.sign(qd)
+        return self._viscous * qd + self._coulomb * np.sign(qd)
 
     def nonlinear_effects(self, q, qd, wrench=None) -> np.ndarray:
         """N = C qd + Fv qd + Fs sgn(qd) + G + J^T F_e (paper eq. 31), (n,) N m."""
@@ -151,13 +160,13 @@ class Robot:
 
         wrench: (6,) N, N m, base frame, exerted by the flange on the environment.
         """
-        return fast.inverse_dynamics(*self._dynamics, self._vector(q), self._vector(qd),
+        return fast.inverse_dynamics(self._params, self._vector(q), self._vector(qd),
                                      self._vector(qdd),
                                      _NO_WRENCH if wrench is None else self._vector(wrench))
 
     def forward_dynamics(self, q, qd, tau, wrench=None) -> np.ndarray:
         """qdd = B^-1 (tau - N), by Cholesky (paper eq. 32), (n,) rad/s^2."""
-        return fast.forward_dynamics(*self._dynamics, self._vector(q), self._vector(qd),
+        return fast.forward_dynamics(self._params, self._vector(q), self._vector(qd),
                                      self._vector(tau),
                                      _NO_WRENCH if wrench is None else self._vector(wrench))
 

@@ -147,3 +147,13 @@ def test_ikine_is_continuous_along_a_path(robot):
         assert np.abs(solution - previous).max() < 0.05
         previous = solution
     np.testing.assert_allclose(previous, end, atol=1e-9)
+
+
+def test_compiled_kinematics_equal_the_numpy_reference(robot, rng):
+    from arm_model import kinematics
+    for q in _random_configurations(robot, rng, 100):
+        np.testing.assert_allclose(robot.frames(q), kinematics.frames(robot.dh, q), atol=1e-14)
+        np.testing.assert_allclose(robot.jacobian(q), kinematics.jacobian(robot.dh, q), atol=1e-14)
+        pose, seed = robot.fkine(q), q + 0.03
+        reference = kinematics.ikine(robot.dh, pose, seed, robot.position_limits)
+        np.testing.assert_allclose(robot.ikine(pose, seed), reference, atol=1e-12)
