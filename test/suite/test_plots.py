@@ -8,7 +8,7 @@ from PIL import Image
 from arm_motion.bag import SUITE_TOPICS, BagWriter, Tracking
 from arm_motion.plots import (PLOT_FILES, end_effector_figure, euler_rpy, euler_zyz,
                               frame_indices, joint_tracking_figure, orientation_angles,
-                              plot_run, plots_from_bag, reference_figure)
+                              plots_from_bag, reference_figure, save, tracking_error_figure)
 
 
 def _rz(a):
@@ -150,6 +150,6 @@ def test_every_plot_of_a_run_from_a_bag(robot, tmp_path):
         assert png.format == "PNG" and png.size == (1200, 520)
 
     # the plotted data comes from the bag: the same run from arrays draws the same figure
-    again = plot_run(tr, robot, tmp_path / "arrays", planned=planned, title="test", max_frames=2)
-    assert (again["tracking_error.png"].read_bytes()
-            == written["tracking_error.png"].read_bytes())
+    again = save(tracking_error_figure(tr.t, tr.q, tr.q_d, tr.joint_names,
+                                       "test: tracking error e = q_d - q"), tmp_path / "e.png")
+    assert again.read_bytes() == written["tracking_error.png"].read_bytes()

@@ -1,0 +1,148 @@
+"""launch/arm.launch.py without a ROS install: it compiles, and run against recording stand-ins
+for ``launch`` / ``launch_ros`` it starts the three nodes with the parameters the arguments say.
+
+The stand-ins mirror the documented signatures (DeclareLaunchArgument(name, *, default_value,
+description, choices), OpaqueFunction(*, function), LaunchConfiguration(name).perform(context),
+launch_ros.actions.Node(**kwargs)); keyword-only arguments make a wrong call fail here too.
+"""
+import ast
+import importlib.util
+import py_compile
+import sys
+import types
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCH_FILE = ROOT / "launch" / "arm.launch.py"
+SHARE = "/opt/ros/share/arm_motion"
+
+
+class _Context:
+    def __init__(self, arguments):
+        self.launch_configurations = dict(arguments)
+
+
+def _stand_ins():
+    created = {"nodes": []}
+
+    class LaunchDescription:
+        def __init__(self, initial_entities=None):
+            self.entities = list(initial_entities or [])
+
+    class DeclareLaunchArgument:
+        def __init__(self, name, *, default_value=None, description=None, choices=None):
+            self.name, self.default_value, self.choices = name, default_value, choices
+            self.description = description
+
+    class OpaqueFunction:
+        def __init__(self, *, function, args=None, kwargs=None):
+            self.function = function
+
+    class LaunchConfiguration:
+        def __init__(self, variable_name, *, default=None):
+            self.name = variable_name
+
+        def perform(self, context):
+            return context.launch_configurations[self.name]
+
+    class Node:
+        def __init__(self, *, executable, package=None, name=None, namespace=None,
+                     parameters=None, remappings=None, arguments=None, output="log",
+                     **kwargs):
+            created["nodes"].append({"executable": executable, "package": package, "name": name,
+                                     "parameters": parameters, "output": output})
+
+    def get_package_share_directory(package):
+        assert package == "arm_motion"
+        return SHARE
+
+    modules = {
+        "launch": types.ModuleType("launch"),
+        "launch.actions": types.ModuleType("launch.actions"),
+        "launch.substitutions": types.ModuleType("launch.substitutions"),
+        "launch_ros": types.ModuleType("launch_ros"),
+        "launch_ros.actions": types.ModuleType("launch_ros.actions"),
+        "ament_index_python": types.ModuleType("ament_index_python"),
+        "ament_index_python.packages": types.ModuleType("ament_index_python.packages"),
+    }
+    modules["launch"].LaunchDescription = LaunchDescription
+    modules["launch.actions"].DeclareLaunchArgument = DeclareLaunchArgument
+    modules["launch.actions"].OpaqueFunction = OpaqueFunction
+    modules["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
+    modules["launch_ros.actions"].Node = Node
+    modules["ament_index_python.packages"].get_package_share_directory = \
+        get_package_share_directory
+    return modules, created, (DeclareLaunchArgument, OpaqueFunction)
+
+
+def _launch(monkeypatch, arguments):
+    """Load the launch file with the stand-ins and run it as ``ros2 launch`` would."""
+    modules, created, (declare, opaque) = _stand_ins()
+    for name, module in modules.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location("arm_launch", LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    context = _Context(arguments)
+    declared = {}
+    for entity in description.entities:
+        if isinstance(entity, declare):
+            declared[entity.name] = entity
+            context.launch_configurations.setdefault(entity.name, entity.default_value)
+            value = context.launch_configurations[entity.name]
+            if entity.choices is not None and value not in entity.choices:
+                raise RuntimeError(f"argument {entity.name}: {value!r} not in {entity.choices}")
+        elif isinstance(entity, opaque):
+            entity.function(context)
+    return declared, {node["executable"]: node for node in created["nodes"]}
+
+
+def test_launch_file_compiles_and_names_the_three_executables():
+    py_compile.compile(str(LAUNCH_FILE), doraise=True)
+    tree = ast.parse(LAUNCH_FILE.read_text())
+    nodes = [call for call in ast.walk(tree) if isinstance(call, ast.Call)
+             and getattr(call.func, "id", None) == "Node"]
+    executables = {kw.value.value for call in nodes for kw in call.keywords
+                   if kw.arg == "executable"}
+    assert executables == {"planner", "controller", "simulator"}
+    assert "gains.yaml" in {node.value for node in ast.walk(tree)
+                            if isinstance(node, ast.Constant)}
+
+
+def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
+    declared, nodes = _launch(monkeypatch, {})
+    assert set(declared) == {"controller", "scenario", "mode"}
+    assert set(nodes) == {"planner", "controller", "simulator"}
+    gains = yaml.safe_load((ROOT / "config" / "gains.yaml").read_text())
+    params_file = f"{SHARE}/config/gains.yaml"
+    for executable, node in nodes.items():
+        assert node["package"] == "arm_motion"
+        # the node name is the key of its section in gains.yaml, or the file would not apply
+        assert node["name"] in gains
+        assert node["parameters"][0] == params_file
+    # the defaults are the file's own values
+    assert nodes["controller"]["parameters"][1] == {
+        "control_law": gains["arm_controller"]["ros__parameters"]["control_law"]}
+    assert nodes["planner"]["parameters"][1] == {
+        "scenario_file": gains["arm_planner"]["ros__parameters"]["scenario_file"]}
+    assert nodes["simulator"]["parameters"][1] == {
+        "mode": gains["arm_simulator"]["ros__parameters"]["mode"]}
+
+
+def test_arguments_reach_the_node_parameters(monkeypatch):
+    _, nodes = _launch(monkeypatch, {"controller": "pdg", "scenario": "step",
+                                     "mode": "realtime"})
+    assert nodes["controller"]["parameters"][1] == {"control_law": "pdg"}
+    assert nodes["planner"]["parameters"][1] == {"scenario_file": "scenarios/step.yaml"}
+    assert nodes["simulator"]["parameters"][1] == {"mode": "realtime"}
+    _, nodes = _launch(monkeypatch, {"scenario": "/tmp/my_scenario.yaml"})
+    assert nodes["planner"]["parameters"][1] == {"scenario_file": "/tmp/my_scenario.yaml"}
+
+
+def test_a_bad_choice_is_refused(monkeypatch):
+    with pytest.raises(RuntimeError, match="argument controller: 'pid'"):
+        _launch(monkeypatch, {"controller": "pid"})
