@@ -1,4 +1,4 @@
-"""Cartesian paths: flange poses with times, divided into via points and solved by IK (paper sec. 4).
+"""Cartesian paths: flange poses with times, divided into via points, solved by IK (paper sec. 4).
 
 Frames: every pose is the flange (DH frame n) in the robot's base frame; positions in m,
 orientations as scipy ``Rotation`` (the paper writes them as ZYZ Euler angles).
@@ -159,7 +159,7 @@ def describe_pose(position, rotation: Rotation) -> str:
 
 
 def _zyz(matrix: np.ndarray) -> np.ndarray:
-    """ZYZ Euler angles (rad) with the middle one in [0, pi], paper eq. (6)-(8); (0, pi, x) at lock."""
+    """ZYZ Euler angles (rad), the middle one in [0, pi] (paper eq. 6-8); at gimbal lock phi = 0."""
     r13, r23, r33 = matrix[0, 2], matrix[1, 2], matrix[2, 2]
     sin_theta = math.hypot(r13, r23)
     if sin_theta < 1e-12:  # gimbal lock: only phi +- psi is defined; report it all in psi

@@ -96,7 +96,8 @@ def test_good_cartesian_file_loads_all_orientation_spellings(tmp_path, robot):
 
 
 @pytest.mark.parametrize("data, match", [
-    (edited(duration=None), r"duration: expected the run length in s \(key 'duration' is required\)"),
+    (edited(duration=None),
+     r"duration: expected the run length in s \(key 'duration' is required\)"),
     (edited(waypoints__1__time=None), r"waypoints\[1\]: expected key 'time'"),
     (edited(waypoints__2__position=None), r"waypoints\[2\]: expected key 'position'"),
     (edited(waypoints__2__time=1.0), r"waypoints\[2\].time: expected a time greater than "
@@ -108,12 +109,16 @@ def test_good_cartesian_file_loads_all_orientation_spellings(tmp_path, robot):
     (edited(waypoints__1__quaternion_xyzw=[1, 0, 0, 0.1]),
      r"waypoints\[1\].quaternion_xyzw: expected a unit quaternion .* norm 1.00498"),
     (edited(waypoints__1__zyz_deg=[0, 180, 0]),
-     r"waypoints\[1\]: expected exactly one orientation key .* got \['zyz_deg', 'quaternion_xyzw'\]"),
-    (edited(waypoints__0__zyz_deg=None), r"waypoints\[0\]: expected exactly one orientation key"),
-    (edited(waypoints__0__zyz_deg=[0, 180]), r"waypoints\[0\].zyz_deg: expected a list of 3 numbers"),
+     r"waypoints\[1\]: expected exactly one orientation key .* "
+     r"got \['zyz_deg', 'quaternion_xyzw'\]"),
+    (edited(waypoints__0__zyz_deg=None),
+     r"waypoints\[0\]: expected exactly one orientation key"),
+    (edited(waypoints__0__zyz_deg=[0, 180]),
+     r"waypoints\[0\].zyz_deg: expected a list of 3 numbers"),
     (edited(ik_seed_deg=[0, 0, 0]), r"ik_seed_deg: expected a list of 6 numbers"),
     (edited(speed=1.0), r"speed: expected one of the keys .* \(unknown key\)"),
-    (edited(type="spline"), r"type: expected one of \['step', 'joint', 'cartesian'\], got 'spline'"),
+    (edited(type="spline"),
+     r"type: expected one of \['step', 'joint', 'cartesian'\], got 'spline'"),
     (edited(duration=1.5), r"duration: expected a run length >= the last waypoint's time 2 s"),
     (edited(waypoints=[]), r"waypoints: expected a non-empty list of waypoints"),
     (edited(limits={"acceleration": -1}), r"limits.acceleration: expected a positive number"),

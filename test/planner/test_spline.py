@@ -25,12 +25,15 @@ def paper_natural_spline(times, values, t):
     a[0, 0] = a[-1, -1] = 1.0
     for i in range(1, m - 1):
         a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
-        rhs[i] = 6.0 * (values[i + 1] - values[i]) / h[i] - 6.0 * (values[i] - values[i - 1]) / h[i - 1]
+        rhs[i] = (6.0 * (values[i + 1] - values[i]) / h[i]
+                  - 6.0 * (values[i] - values[i - 1]) / h[i - 1])
     second = np.linalg.solve(a, rhs)
     i = np.clip(np.searchsorted(times, t, side="right"), 1, m - 1)
     t0, t1, hh = times[i - 1], times[i], times[i] - times[i - 1]
-    return (second[i - 1] * (t1 - t) ** 3 / (6 * hh) + (values[i - 1] / hh - second[i - 1] * hh / 6) * (t1 - t)
-            + second[i] * (t - t0) ** 3 / (6 * hh) + (values[i] / hh - second[i] * hh / 6) * (t - t0))
+    return (second[i - 1] * (t1 - t) ** 3 / (6 * hh)
+            + (values[i - 1] / hh - second[i - 1] * hh / 6) * (t1 - t)
+            + second[i] * (t - t0) ** 3 / (6 * hh)
+            + (values[i] / hh - second[i] * hh / 6) * (t - t0))
 
 
 @pytest.fixture
