@@ -18,9 +18,10 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
     python_requires=">=3.10",
-    install_requires=["numpy", "scipy", "PyYAML", "numba"],
+    install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
+                      "tqdm"],
     extras_require={
-        "test": ["pytest", "pytest-timeout", "hypothesis"],
+        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy"],
         "bench": ["pin"],
     },
     zip_safe=True,
