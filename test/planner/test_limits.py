@@ -96,3 +96,36 @@ def test_position_excess_is_not_scaled_away():
     with pytest.raises(LimitError, match="joint1 position") as caught:
         spline_trajectory(TwoJointRobot(), [0.0, 5.0], [[0.0, 0.0], [3.2, 0.0]], "clamped", limits)
     assert caught.value.violations[0].value == pytest.approx(3.2)
+
+
+@pytest.mark.parametrize("kind", ["clamped", "natural"])
+def test_exact_worst_values_match_a_dense_search(rng, kind):
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 0.5, size=7))])
+    spline = joint_spline(times, rng.uniform(-2.0, 2.0, size=(8, 2)), kind)
+    violations = check_limits(spline, NAMES, [(-0.01, 0.01)] * 2, np.full(2, 1e-3),
+                              np.full(2, 1e-3))  # tiny limits: every worst value is reported
+    grid = np.union1d(np.linspace(times[0], times[-1], 200001), times)
+    for v in violations:
+        j = NAMES.index(v.joint)
+        order = {"position": 0, "velocity": 1, "acceleration": 2}[v.quantity]
+        values = spline(grid, order)[:, j]
+        if v.quantity == "position":
+            dense = values.max() if v.limit > 0 else values.min()
+            assert v.value == pytest.approx(dense, abs=1e-8)
+        else:
+            assert v.value == pytest.approx(np.abs(values).max(), rel=1e-8)
+            assert v.value >= np.abs(values).max() - 1e-12  # never below a sampled value
+        assert abs(spline(v.time, order)[j]) == pytest.approx(abs(v.value), rel=1e-12)
+    assert len(violations) == 8  # both position bounds, velocity, acceleration, two joints
+
+
+def test_time_scaling_keeps_the_path_in_joint_space(rng):
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 0.3, size=5))])
+    joints = rng.uniform(-1.0, 1.0, size=(6, 2))
+    limits = LimitOptions(acceleration=np.array([5.0, 5.0]), time_scaling=True)
+    fast = joint_spline(times, joints, "natural")
+    trajectory, factor = spline_trajectory(TwoJointRobot(), times, joints, "natural", limits)
+    assert factor > 1.0
+    for t in np.linspace(0.0, times[-1], 301):
+        assert np.abs(trajectory.sample(t * factor)[0] - fast(t)).max() < 1e-12
+        assert np.abs(trajectory.sample(t * factor)[1] * factor - fast(t, 1)).max() < 1e-9

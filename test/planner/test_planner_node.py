@@ -187,12 +187,23 @@ def test_signal_ends_the_node_cleanly(launch, sig):
     assert "Traceback" not in planner.log_path.read_text()
 
 
-def test_bad_scenario_file_is_one_named_error_and_exit_1(launch, tmp_path):
+def test_bad_start_up_input_is_one_named_error_and_exit_1(launch, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"type": "joint", "duration": 2.0, "waypoints": [
         {"time": 0.0, "positions": [0.0] * 6}, {"time": 0.0, "positions": [0.1] * 6}]}))
-    planner = launch("planner", parameters={"scenario_file": str(bad)})
-    assert planner.wait(START_TIMEOUT) == 1, planner.log_tail()
-    text = planner.log_path.read_text()
-    assert f"{bad}: waypoints[1].time: expected a time greater than waypoints[0].time" in text
-    assert "Traceback" not in text
+    cases = [  # started together, so the start-up costs are paid once
+        ({"scenario_file": str(bad)},
+         f"{bad}: waypoints[1].time: expected a time greater than waypoints[0].time"),
+        ({"scenario_file": "step", "spline": "cubic"},
+         "parameter spline: expected one of ['clamped', 'natural'], got 'cubic'"),
+        ({"scenario_file": "step", "points_per_segment": 2.5},
+         "parameter points_per_segment: expected an integer, got 2.5"),
+        ({"scenario_file": "step", "robot_description_file": "missing.yaml"},
+         "missing.yaml: cannot read file"),
+    ]
+    planners = [launch("planner", parameters=p, name=f"planner{k}")
+                for k, (p, _) in enumerate(cases)]
+    for planner, (_, reason) in zip(planners, cases):
+        assert planner.wait(START_TIMEOUT) == 1, planner.log_tail()
+        text = planner.log_path.read_text()
+        assert reason in text and "Traceback" not in text, text
