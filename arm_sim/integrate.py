@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.core.errors import NumbaError
 from scipy.integrate import solve_ivp
 
 from arm_model import fast
@@ -24,36 +25,41 @@ def rk4_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.n
 
     Global error O(h^4) with h = dt / substeps; the arm is not stiff at control rates
     (its fastest closed-loop pole is ~Kv/2 = 30 rad/s), so an explicit fourth-order
-    method is accurate to ~1e-13 rad per millisecond step. Compiled (the same arithmetic
-    as ``rk4_step_reference``) when the model exposes its fast-path arrays.
+    method is accurate to ~1e-13 rad per millisecond step. Compiled around arm_model's
+    fast forward dynamics when the model offers its packed parameters (the same
+    arithmetic as ``rk4_step_reference``, ~1.6x faster); otherwise the reference.
     """
-    arrays = getattr(robot, "_dynamics", None)
-    if arrays is None:
+    params = getattr(robot, "_params", None)
+    if params is None or not _KERNEL["ok"]:
         return rk4_step_reference(robot, q, qd, tau, wrench, dt, substeps)
-    return _rk4(*arrays, np.ascontiguousarray(q, dtype=float),
-                np.ascontiguousarray(qd, dtype=float), np.ascontiguousarray(tau, dtype=float),
-                _NO_WRENCH if wrench is None else np.ascontiguousarray(wrench, dtype=float),
-                float(dt), int(substeps))
+    args = (params, np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float),
+            np.ascontiguousarray(tau, dtype=float),
+            _NO_WRENCH if wrench is None else np.ascontiguousarray(wrench, dtype=float),
+            float(dt), int(substeps))
+    try:
+        return _rk4(*args)
+    except NumbaError:  # arm_model's private fast path changed shape: use the public API
+        _KERNEL["ok"] = False
+        return rk4_step_reference(robot, q, qd, tau, wrench, dt, substeps)
+
+
+# TODO(lead): arm_model should expose its compiled forward dynamics publicly; until then the
+# kernel reads Robot._params and falls back to the public API if that ever stops working.
+_KERNEL = {"ok": True}
 
 
 @njit(cache=True)
-def _rk4(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, q, qd, tau, wrench,
-         dt, substeps):
-    # arm_model.fast's arrays (Robot._dynamics): the model's data, read only.
+def _rk4(params, q, qd, tau, wrench, dt, substeps):
     h = dt / substeps
     half = 0.5 * h
     for _ in range(substeps):
-        a1 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
-                                   gravity, q, qd, tau, wrench)
+        a1 = fast.forward_dynamics(params, q, qd, tau, wrench)
         v2 = qd + half * a1
-        a2 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
-                                   gravity, q + half * qd, v2, tau, wrench)
+        a2 = fast.forward_dynamics(params, q + half * qd, v2, tau, wrench)
         v3 = qd + half * a2
-        a3 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
-                                   gravity, q + half * v2, v3, tau, wrench)
+        a3 = fast.forward_dynamics(params, q + half * v2, v3, tau, wrench)
         v4 = qd + h * a3
-        a4 = fast.forward_dynamics(dh, mass, com, inertia, rotor, ratio, viscous, coulomb,
-                                   gravity, q + h * v3, v4, tau, wrench)
+        a4 = fast.forward_dynamics(params, q + h * v3, v4, tau, wrench)
         q = q + (h / 6.0) * (qd + 2.0 * (v2 + v3) + v4)
         qd = qd + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
     return q, qd

@@ -224,6 +224,7 @@ class Simulator:
                 return 0
             self.log.warning(f"no controller matched within startup_timeout = "
                              f"{self.startup_timeout:g} s; starting anyway")
+        self.wall_start = time.perf_counter()  # the loop's own time, without discovery
         try:
             code = self._lockstep() if self.mode == "lockstep" else self._realtime()
         finally:

@@ -1,0 +1,108 @@
+"""The node tests' probe: the test's own ROS node, publishing the nodes' inputs and recording
+their outputs (every message kept)."""
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# deep reader queues so the probe keeps what a depth-1 writer sends while it is busy
+RECORD = QoSProfile(depth=4000, reliability=ReliabilityPolicy.RELIABLE)
+RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+START_TIMEOUT = 30.0   # s: rclpy, numpy and the cached numba code load on a busy 2-core machine
+NAMES = [f"joint{i}" for i in range(1, 7)]
+
+
+class Probe:
+    def __init__(self, context):
+        self.node = rclpy.create_node("probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.records: dict[str, list] = {}
+        self.publishers = {}
+
+    def record(self, topic, kind, qos=RECORD):
+        store = self.records.setdefault(topic, [])
+        self.node.create_subscription(kind, topic, store.append, qos)
+        return store
+
+    def publisher(self, topic, kind, qos=RELIABLE):
+        if topic not in self.publishers:
+            self.publishers[topic] = self.node.create_publisher(kind, topic, qos)
+        return self.publishers[topic]
+
+    def spin_until(self, condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def matched(self, topic) -> bool:
+        return self.publishers[topic].get_subscription_count() > 0
+
+    # -- message builders -------------------------------------------------
+    @staticmethod
+    def joint_state(t_ns, q, qd, names=NAMES, effort=()):
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(t_ns), 1_000_000_000)
+        msg.name = list(names)
+        msg.position = [float(x) for x in q]
+        msg.velocity = [float(x) for x in qd]
+        msg.effort = [float(x) for x in effort]
+        return msg
+
+    @staticmethod
+    def trajectory(times, positions, names=NAMES, velocities=None, stamp_ns=0):
+        msg = JointTrajectory()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        msg.joint_names = list(names)
+        for k, t in enumerate(times):
+            point = JointTrajectoryPoint()
+            t_ns = int(round(t * 1e9))
+            point.time_from_start.sec, point.time_from_start.nanosec = divmod(t_ns, 1_000_000_000)
+            point.positions = [float(x) for x in positions[k]]
+            if velocities is not None:
+                point.velocities = [float(x) for x in velocities[k]]
+            msg.points.append(point)
+        return msg
+
+    @staticmethod
+    def command(values):
+        msg = Float64MultiArray()
+        msg.data = [float(x) for x in values]
+        return msg
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def assert_clean_exit(proc, timeout=10.0):
+    """The process ends by itself (or after SIGINT from the fixture) with 0 and no traceback."""
+    code = proc.wait(timeout)
+    assert code == 0, f"{proc.name} exit {code}:\n{proc.log_tail(30)}"
+    assert "Traceback" not in proc.log_path.read_text(), proc.log_tail(40)
+
+
+def log_text(proc) -> str:
+    return proc.log_path.read_text(errors="replace")

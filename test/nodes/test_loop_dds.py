@@ -1,0 +1,139 @@
+"""The closed loop over DDS: simulator and controller as real processes, in lockstep and realtime.
+
+The lockstep run must reproduce the same cores wired in one process (arm_motion.inproc)
+to 1e-12, state by state, and the CTC step must settle below 1e-10 deg as in process.
+"""
+import json
+import signal
+
+import numpy as np
+import pytest
+
+from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, JointState, JointTrajectory,
+                       assert_clean_exit, log_text, stamp_ns)
+
+from arm_control.reference import JointTrajectory as Reference
+from arm_motion.inproc import run_closed_loop
+
+TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
+Q0 = [0.1, -0.2, 0.3, 0.0, 0.2, -0.1]
+
+
+def _inproc(robot, times, positions, duration, velocities=None):
+    reference = Reference(NAMES, times, positions, velocities)
+    return run_closed_loop(robot, trajectory=reference, duration=duration, initial_positions=Q0)
+
+
+def _by_step(messages, rate_hz=1000.0):
+    return {int(round(stamp_ns(m) * rate_hz / 1e9)): m for m in messages}
+
+
+def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_path):
+    duration = 2.5
+    times, positions = [0.0], [TARGET]
+    states = probe.record("/joint_states", JointState)
+    outputs = probe.record("/arm_controller/controller_state/output", JointState)
+    references = probe.record("/arm_controller/controller_state/reference", JointState)
+    errors = probe.record("/arm_controller/controller_state/error", JointState)
+    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+        probe.trajectory(times, positions))
+    controller = launch("controller", parameters={"wait_for_trajectory": True})
+    stats = tmp_path / "stats.json"
+    simulator = launch("simulator", parameters={"duration": duration, "initial_positions": Q0,
+                                                "stats_file": str(stats)})
+    probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
+    assert_clean_exit(simulator)
+    assert "duration reached" in log_text(simulator)
+    probe.spin_for(0.3)
+
+    truth = _inproc(robot, times, positions, duration)
+    received = _by_step(states)
+    steps = int(duration * 1000)
+    assert steps in received, "the final state (t = duration) was not received"
+    assert len(received) > 0.5 * steps, f"only {len(received)} of {steps + 1} states received"
+    for k, msg in received.items():
+        q = truth.q_final if k == steps else truth.q[k]
+        qd = truth.qd_final if k == steps else truth.qd[k]
+        np.testing.assert_allclose(msg.position, q, rtol=0, atol=1e-12, err_msg=f"step {k}")
+        np.testing.assert_allclose(msg.velocity, qd, rtol=0, atol=1e-12, err_msg=f"step {k}")
+        effort = np.zeros(6) if k == 0 else truth.tau_applied[k - 1]
+        np.testing.assert_allclose(msg.effort, effort, rtol=0, atol=1e-12, err_msg=f"step {k}")
+        assert list(msg.name) == NAMES
+    # the CTC step over DDS: every joint within 1e-10 deg after 2 s
+    settled = [np.abs(np.rad2deg(TARGET - np.array(m.position))).max()
+               for k, m in received.items() if k >= 2000]
+    assert settled and max(settled) < 1e-10
+
+    # controller state: stamped with the state's time, the documented fields
+    for store, check in ((outputs, lambda m, k: (m.effort, truth.tau_command[k])),
+                         (references, lambda m, k: (m.position, truth.q_d[k])),
+                         (errors, lambda m, k: (m.position, truth.e[k]))):
+        by_step = {k: m for k, m in _by_step(store).items() if k < steps}
+        assert len(by_step) > 0.5 * steps
+        for k, msg in list(by_step.items())[::50]:
+            got, expected = check(msg, k)
+            np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    reference = _by_step(references)[100]
+    np.testing.assert_allclose(reference.velocity, truth.qd_d[100], atol=0)
+    np.testing.assert_allclose(reference.effort, truth.qdd_d[100], atol=0)  # qdd_d, rad/s^2
+
+    report = json.loads(stats.read_text())
+    assert report["steps"] == steps and report["timeouts"] == 0 and report["rejected"] == 0
+    controller.signal(signal.SIGTERM)
+    assert_clean_exit(controller)
+
+
+def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, robot):
+    # simulator first; controller later, killed by SIGINT mid-run and started again: the
+    # lockstep run still equals the in-process loop (no step lost, none answered twice)
+    duration = 3.0
+    times, positions = [0.0, 3.0], [Q0, TARGET]
+    velocities = [np.zeros(6), np.zeros(6)]
+    states = probe.record("/joint_states", JointState)
+    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+        probe.trajectory(times, positions, velocities=velocities))
+    simulator = launch("simulator", parameters={"duration": duration, "initial_positions": Q0,
+                                                "command_timeout": 20.0})
+    probe.spin_for(1.0)
+    first = launch("controller", name="controller_first")
+    assert probe.spin_until(lambda: any(stamp_ns(m) >= 500_000_000 for m in states),
+                            START_TIMEOUT)
+    first.signal(signal.SIGINT)
+    assert_clean_exit(first)
+    probe.spin_for(0.5)
+    # the simulator waits while no controller answers
+    assert simulator.poll() is None
+    assert max(stamp_ns(m) for m in states) < duration * 1e9
+    second = launch("controller", name="controller_second")
+    probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
+    assert_clean_exit(simulator)
+    truth = _inproc(robot, times, positions, duration, velocities)
+    final = _by_step(states)[int(duration * 1000)]
+    np.testing.assert_allclose(final.position, truth.q_final, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final.velocity, truth.qd_final, rtol=0, atol=1e-12)
+    assert "no command within" not in log_text(simulator)
+    second.signal(signal.SIGINT)
+    assert_clean_exit(second)
+
+
+def test_realtime_loop_holds_the_arm_and_reports_latency(launch, probe, tmp_path):
+    states = probe.record("/joint_states", JointState)
+    stats = tmp_path / "stats.json"
+    controller = launch("controller", parameters={"loop_mode": "realtime"})
+    simulator = launch("simulator", parameters={"mode": "realtime", "duration": 2.0,
+                                                "initial_positions": Q0,
+                                                "stats_file": str(stats)})
+    probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
+    assert_clean_exit(simulator)
+    report = json.loads(stats.read_text())
+    assert report["mode"] == "realtime" and report["steps"] == 2000
+    # most states are answered within the period even on a loaded machine
+    assert report["answers"] > 1000 and report["latency_p50_us"] < 1000.0
+    assert report["late"] + report["answers"] >= 2000
+    # CTC holds the first measured position: a one-period delay costs a little accuracy only
+    final = max(states, key=stamp_ns)
+    assert stamp_ns(final) == 2_000_000_000
+    np.testing.assert_allclose(final.position, Q0, atol=1e-3)
+    assert np.isfinite(final.effort).all()
+    controller.signal(signal.SIGTERM)
+    assert_clean_exit(controller)
