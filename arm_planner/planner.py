@@ -132,7 +132,9 @@ def spline_trajectory(robot, times, joints, spline: str, limits: LimitOptions,
     had to slow it). Raises LimitError listing every excess that remains.
     """
     prefix = f"{source}: " if source else ""
-    times = np.asarray(times, dtype=float)
+    # Knots on whole nanoseconds: a message's time_from_start (sec, nanosec) then carries them
+    # exactly and the controller's polynomials are the spline's own.
+    times = _nanoseconds(times)
     joints = np.asarray(joints, dtype=float)
     if len(times) == 1:
         violations = _position_violations(robot, times[0], joints[0])
@@ -151,12 +153,18 @@ def spline_trajectory(robot, times, joints, spline: str, limits: LimitOptions,
             not any(v.quantity == "position" for v in violations):
         factor = time_scale(violations)
         # Stretch about the first knot so a path that starts at t0 > 0 still starts there.
-        curve = joint_spline(times[0] + (times - times[0]) * factor, joints, spline)
+        curve = joint_spline(_nanoseconds(times[0] + (times - times[0]) * factor), joints,
+                             spline)
         violations = check_limits(curve, robot.joint_names, robot.position_limits,
                                   robot.velocity_limits, limits.acceleration)
     if violations:
         raise _limit_error(prefix, violations, factor)
     return to_trajectory(curve, robot.joint_names), factor
+
+
+def _nanoseconds(times) -> np.ndarray:
+    """(m,) s rounded to whole nanoseconds."""
+    return np.round(np.asarray(times, dtype=float) * 1e9) / 1e9
 
 
 def _position_violations(robot, time: float, q: np.ndarray) -> list[LimitViolation]:

@@ -77,7 +77,7 @@ def test_limits_reported_as_an_error_unless_time_scaling_slows_it():
     trajectory, factor = spline_trajectory(TwoJointRobot(), times, joints, "clamped", scaled)
     # by hand: velocity needs 3.75 / 3 = 1.25x, acceleration sqrt(37.5 / 20) = 1.369x
     assert factor == pytest.approx(math.sqrt(37.5 / 20.0), rel=1e-8)
-    assert trajectory.duration == pytest.approx(0.4 * factor, rel=1e-12)
+    assert trajectory.duration == pytest.approx(0.4 * factor, abs=0.5e-9)  # whole nanoseconds
     assert np.abs(trajectory.accelerations).max() <= 20.0
     assert np.abs(trajectory.accelerations).max() == pytest.approx(20.0, rel=1e-6)
     assert np.abs(trajectory.positions - np.array(joints)).max() < 1e-15  # same knots, slower
@@ -126,6 +126,13 @@ def test_time_scaling_keeps_the_path_in_joint_space(rng):
     fast = joint_spline(times, joints, "natural")
     trajectory, factor = spline_trajectory(TwoJointRobot(), times, joints, "natural", limits)
     assert factor > 1.0
+    assert np.abs(trajectory.positions - joints).max() < 1e-15  # the same via points
+    # Stretched knots are rounded to whole nanoseconds (0.5 ns at most), which moves the curve
+    # by about its rate times that; allow ten times it.
+    shift = 0.5e-9
+    bound_q = 10.0 * np.abs(fast(np.linspace(0, times[-1], 1001), 1)).max() / factor * shift
+    bound_qd = 10.0 * np.abs(fast(np.linspace(0, times[-1], 1001), 2)).max() / factor * shift
     for t in np.linspace(0.0, times[-1], 301):
-        assert np.abs(trajectory.sample(t * factor)[0] - fast(t)).max() < 1e-12
-        assert np.abs(trajectory.sample(t * factor)[1] * factor - fast(t, 1)).max() < 1e-9
+        q, qd, _ = trajectory.sample(t * factor)
+        assert np.abs(q - fast(t)).max() < bound_q
+        assert np.abs(qd * factor - fast(t, 1)).max() < bound_qd * factor

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 import yaml
+from scipy.spatial.transform import Rotation
 
 from arm_planner import load_scenario, plan
 
@@ -88,15 +89,19 @@ def test_late_subscriber_receives_the_planned_scenario(launch, probe, robot):
     times, positions, velocities, accelerations = as_arrays(msg)
     assert list(msg.joint_names) == robot.joint_names
     assert seconds(msg.header.stamp) == pytest.approx(0.5, abs=1e-9)
-    assert np.abs(times - expected.times).max() < 1e-9  # nanosecond Duration fields
+    assert np.abs(times - expected.times).max() < 1e-15  # knots are whole nanoseconds
     assert np.abs(positions - expected.positions).max() < 1e-12
     assert np.abs(velocities - expected.velocities).max() < 1e-12
     assert np.abs(accelerations - expected.accelerations).max() < 1e-12
     path = probe.paths[0]
     assert path.header.frame_id == "base_link" and len(path.poses) == len(times)
-    for item, q in zip(path.poses, expected.positions):
-        p = item.pose.position
-        assert np.abs([p.x, p.y, p.z] - robot.fkine(q)[:3, 3]).max() < 1e-9
+    for item, t, q in zip(path.poses, expected.times, expected.positions):
+        p, o = item.pose.position, item.pose.orientation
+        flange = robot.fkine(q)
+        assert np.abs([p.x, p.y, p.z] - flange[:3, 3]).max() < 1e-9
+        rotation = Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()
+        assert np.abs(rotation - flange[:3, :3]).max() < 1e-9
+        assert seconds(item.header.stamp) == pytest.approx(t, abs=1e-15)  # time from start
     assert planner.poll() is None
 
 
