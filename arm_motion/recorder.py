@@ -23,8 +23,10 @@ from functools import partial
 from arm_motion.bag import (CLOCK_QOS, LATCHED, RELIABLE, SUITE_TOPICS, BagError, BagWriter)
 
 NODE_NAME = "arm_recorder"
-# Subscription history: deep, so that a burst (a lockstep simulator runs faster than real time)
-# waits in the queue instead of being overwritten before the callback takes it.
+# Subscription history KEEP_ALL: with KEEP_LAST a burst (a lockstep simulator runs faster than
+# real time) overflows the queue and the oldest messages are dropped unrecorded; with KEEP_ALL
+# a reliable publisher keeps them until taken (KEEP_ALL publishers then wait for the recorder).
+# Depth only sizes the initial allocation here.
 _HISTORY_DEPTH = 1000
 # After SIGINT/SIGTERM, keep taking queued messages until none came for this long (bounded).
 _DRAIN_QUIET_S = 0.1
@@ -63,7 +65,7 @@ def _qos(kind: str):
     reliability = ReliabilityPolicy.BEST_EFFORT if kind == CLOCK_QOS else ReliabilityPolicy.RELIABLE
     durability = (DurabilityPolicy.TRANSIENT_LOCAL if kind == LATCHED
                   else DurabilityPolicy.VOLATILE)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_HISTORY_DEPTH,
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=_HISTORY_DEPTH,
                       reliability=reliability, durability=durability)
 
 
@@ -106,9 +108,20 @@ def _make_node(context=None):
     return Recorder()
 
 
+def _executor():
+    """The C++ events executor where rclpy has it (the Jazzy wheels' 7.1.5 do): it takes
+    messages about twice as fast as the Python SingleThreadedExecutor (measured here: ~18k vs
+    ~10k JointState/s), which decides whether the recorder keeps up with a lockstep simulator."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def main(args=None) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     # Our own handlers: a signal only sets a flag, so the loop below closes the bag itself
@@ -123,7 +136,7 @@ def main(args=None) -> int:
         print(f"[{NODE_NAME}] error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor()
+    executor = _executor()
     executor.add_node(node)
     next_flush = time.monotonic() + node.flush_period
     try:
