@@ -3,7 +3,8 @@
 Parameters:
   topics (string[]): topics to record, default every topic of the suite (``bag.SUITE_TOPICS``).
       A topic outside the suite is given as ``name:type``, e.g. ``/tf:tf2_msgs/msg/TFMessage``
-      (recorded with reliable, volatile QoS).
+      (recorded with reliable, volatile QoS); quote such items on the command line:
+      ``-p 'topics:=["/joint_states", "/tf:tf2_msgs/msg/TFMessage"]'``.
   output (string): bag directory to create; it must not exist.
   flush_period (double, s): the bag file is flushed this often, so a SIGKILL loses at most the
       messages of the last period (rebuild the bag with ``python -m arm_motion.bag recover``).
@@ -126,7 +127,11 @@ def main(args=None) -> int:
 
     # Our own handlers: a signal only sets a flag, so the loop below closes the bag itself
     # (rclpy's handlers would shut the context down under our feet).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's RCLError, e.g. a --ros-args value that is not YAML
+        print(f"[{NODE_NAME}] error: cannot start ROS: {exc}", file=sys.stderr, flush=True)
+        return 1
     stopping = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda number, _frame: stopping.append(number))

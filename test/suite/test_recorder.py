@@ -216,3 +216,52 @@ def test_recorder_killed_keeps_everything_flushed(launch, ros_context, tmp_path)
         assert result.counts[topic] == len(kept)
     assert recover_bag(bag_path).recovered is False  # a closed bag is left alone
     node.destroy_node()
+
+
+@pytest.mark.timeout(60)
+def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_context, tmp_path):
+    from std_msgs.msg import String
+    node = rclpy.create_node("probe", context=ros_context)
+    publisher = node.create_publisher(String, "/extra", QoSProfile(depth=100))
+    bag_path = tmp_path / "bag"
+    # quoted YAML: a ':' inside a flow list would not parse unquoted
+    recorder = launch("recorder", parameters={
+        "output": str(bag_path), "topics": '["/joint_states", "/extra:std_msgs/msg/String"]'})
+    assert recorder.wait_for_log("recording 2 topics", 20.0), recorder.log_tail()
+    _wait_matched({"/extra": publisher})
+    sent = [String(data=f"m{k}") for k in range(3)]
+    for msg in sent:
+        publisher.publish(msg)
+    time.sleep(0.5)
+    recorder.signal(signal.SIGTERM)
+    assert recorder.wait(10.0) == 0, recorder.log_tail()
+    assert "Traceback" not in recorder.log_tail(50)
+    bag = read_bag(bag_path)
+    assert bag.counts == {"/joint_states": 0, "/extra": 3}
+    assert bag["/extra"] == ["m0", "m1", "m2"]
+    node.destroy_node()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("parameters, message", [
+    ({"topics": ["joint_states"]}, "parameter topics: 'joint_states': expected an absolute"),
+    ({"topics": ["/unknown"]}, "parameter topics: /unknown is not a topic of the suite"),
+    ({"topics": '["/x:std_msgs/msg/Nope"]'}, "message type std_msgs/msg/Nope"),
+    ({"topics": "[/joint_states"}, "cannot start ROS"),
+    ({"flush_period": 0.0}, "parameter flush_period: expected a positive number"),
+])
+def test_bad_parameters_are_one_clear_line(launch, tmp_path, parameters, message):
+    recorder = launch("recorder", parameters={"output": str(tmp_path / "bag"), **parameters})
+    assert recorder.wait(20.0) == 1, recorder.log_tail()
+    log = recorder.log_tail(50)
+    assert message in log and "Traceback" not in log, log
+    assert not (tmp_path / "bag").exists()
+
+
+@pytest.mark.timeout(60)
+def test_an_existing_output_is_not_overwritten(launch, tmp_path):
+    (tmp_path / "bag").mkdir()
+    recorder = launch("recorder", parameters={"output": str(tmp_path / "bag")})
+    assert recorder.wait(20.0) == 1, recorder.log_tail()
+    log = recorder.log_tail(50)
+    assert "exists already" in log and "Traceback" not in log, log
