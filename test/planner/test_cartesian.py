@@ -4,6 +4,9 @@ import math
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from arm_model import Robot, config_file
@@ -172,3 +175,21 @@ def test_replan_first_pose_at_zero_must_be_the_current_pose(robot):
 def test_malformed_cartesian_paths(times, positions, match):
     with pytest.raises(PathError, match=match):
         CartesianPath(times, positions, Rotation.identity(len(times)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(start=arrays(np.float64, 6, elements=st.floats(-1.0, 1.0)),
+       step=arrays(np.float64, 6, elements=st.floats(-0.15, 0.15)))
+def test_round_trip_on_random_well_conditioned_segments(start, step):
+    # q2, q3, q5 kept where the arm and wrist are well conditioned; the end pose is a small
+    # joint step away, so the straight Cartesian segment stays on the same branch.
+    robot = Robot.default()
+    q_a = np.array([start[0], -0.4 + 0.3 * start[1], 0.7 + 0.4 * start[2], start[3],
+                    0.8 + 0.3 * start[4], start[5]])
+    q_b = q_a + step
+    path = CartesianPath.from_matrices([0.0, 1.0], [robot.fkine(q_a), robot.fkine(q_b)])
+    via = path.via_points(5)
+    joints = solve_via_points(robot, via, q_a)
+    assert np.abs(joints[0] - q_a).max() < 1e-9 and np.abs(joints[-1] - q_b).max() < 1e-9
+    for q, target in zip(joints, via.poses()):
+        assert np.abs(robot.fkine(q) - target).max() < 1e-9
