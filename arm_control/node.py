@@ -33,7 +33,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from arm_control.controller import START_POLICIES, Controller, stamp_seconds
 from arm_control.laws import LAWS, MODES, GainError, sampled_pd_bounds, validate_gains
 from arm_control.reference import JointTrajectory, TrajectoryError
-from arm_motion.nodeutil import StartupError, declare, init, load_robot
+from arm_motion.nodeutil import ReasonLog, StartupError, declare, init, load_robot
 
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -82,6 +82,7 @@ class ControllerNode:
         self.qd = np.zeros(n)
         self.measured = False
         self.index_cache: dict[tuple, list[int] | str] = {}
+        self.reject_log = ReasonLog(self.log)
         self.cmd_pub = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
                                                   RELIABLE)
         prefix = "/arm_controller/controller_state/"
@@ -234,19 +235,20 @@ class ControllerNode:
         if len(set(key)) != len(key):
             dup = sorted({x for x in key if key.count(x) > 1})[0]
             result = f"name: duplicated joint {dup!r}"
+        elif any(x not in model for x in key):
+            result = f"name: unknown joint {[x for x in key if x not in model][0]!r}, " \
+                     f"expected {model}"
         elif any(x not in key for x in model):
-            result = f"name: missing joint {[x for x in model if x not in key][0]!r}, expected {model}"
+            result = f"name: missing joint {[x for x in model if x not in key][0]!r}, " \
+                     f"expected {model}"
         else:
-            extra = [x for x in key if x not in model]
-            result = f"name: unknown joint {extra[0]!r}, expected {model}" if extra else \
-                [key.index(x) for x in model]
+            result = [key.index(x) for x in model]
         if len(self.index_cache) < 64:
             self.index_cache[key] = result
         return result
 
     def _reject_state(self, reason: str):
-        self.log.error(f"/joint_states rejected: {reason}; no command for this state",
-                       throttle_duration_sec=1.0)
+        self.reject_log(f"/joint_states rejected: {reason}; no command for this state")
 
     def _on_state(self, msg):
         order = self._state_order(msg.name)
@@ -258,9 +260,12 @@ class ControllerNode:
                                       f"name), got {len(msg.position)} and {len(msg.velocity)}")
         q = np.asarray(msg.position)[order]
         qd = np.asarray(msg.velocity)[order]
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            return self._reject_state("position/velocity: expected finite values, got "
-                                      f"{q.tolist()} / {qd.tolist()}")
+        for label, values in (("position", q), ("velocity", qd)):
+            finite = np.isfinite(values)
+            if not finite.all():
+                i = int(np.argmin(finite))
+                return self._reject_state(f"{label} of {self.core.joint_names[i]}: expected a "
+                                          f"finite value, got {float(values[i])!r}")
         self.q, self.qd, self.measured = q, qd, True
         if self.wait_for_trajectory and self.core.trajectory is None:
             return
@@ -276,9 +281,8 @@ class ControllerNode:
         out = self.core.update(stamp_seconds(stamp.sec, stamp.nanosec), q, qd)
         tau = out.tau
         if not np.isfinite(tau).all():
-            self.log.error(f"computed torque is not finite ({tau.tolist()}) at t = "
-                           f"{stamp_seconds(stamp.sec, stamp.nanosec):.6f} s; nothing published",
-                           throttle_duration_sec=1.0)
+            self.reject_log(f"computed torque is not finite ({tau.tolist()}); nothing "
+                            f"published (check the model and gains)")
             return
         order_out = self.out_order
         self.cmd_msg.data = tau[order_out].tolist()

@@ -84,5 +84,26 @@ def load_robot(value: str) -> Robot:
         raise StartupError(f"robot_description_file: {error}") from None
 
 
+class ReasonLog:
+    """Logs each distinct rejection reason at most once per ``period`` s (a flood of the same
+    bad message must not flood the log, but every new kind of mistake gets its line)."""
+
+    def __init__(self, logger, period: float = 1.0):
+        self.logger = logger
+        self.period = period
+        self.last: dict[str, float] = {}
+        self.count = 0
+
+    def __call__(self, reason: str) -> None:
+        import time
+        self.count += 1
+        now = time.monotonic()
+        if now - self.last.get(reason, -1e9) >= self.period:
+            if len(self.last) > 256:
+                self.last.clear()
+            self.last[reason] = now
+            self.logger.error(reason)
+
+
 def float_list(value) -> list[float]:
     return [float(x) for x in value]

@@ -29,7 +29,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from arm_motion.nodeutil import StartupError, declare, float_list, init, load_robot
+from arm_motion.nodeutil import ReasonLog, StartupError, declare, float_list, init, load_robot
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
 from arm_sim.integrate import INTEGRATORS
 from arm_sim.plant import Plant, PlantDivergence, step_time_ns
@@ -73,6 +73,7 @@ class Simulator:
         self.received_at = None   # perf_counter() of the newest valid command
         self.ever_commanded = False
         self.rejected = 0
+        self.reject_log = ReasonLog(self.log)
         self.answered = True
         self.published_at = 0.0
         self.latencies = None  # list of s in realtime mode
@@ -182,8 +183,8 @@ class Simulator:
 
     def _reject(self, reason: str):
         self.rejected += 1
-        self.log.error(f"/effort_controller/commands rejected ({self.rejected} so far): {reason}; "
-                       f"the previous torque stays", throttle_duration_sec=1.0)
+        self.reject_log(f"/effort_controller/commands rejected: {reason}; the previous torque "
+                        f"stays")
 
     def _publish_state(self, tau_applied):
         time_ns = self.plant.time_ns
