@@ -1,0 +1,5 @@
+import sys
+
+from arm_motion.cli import main
+
+sys.exit(main())

@@ -1,0 +1,171 @@
+"""``arm-motion``: run the suite, compare with the paper, and quick model checks.
+
+User mistakes (a bad file, an unknown scenario, an unreachable pose) are one line on stderr
+and exit code 2; a failed run is exit code 1 with the failing node's last log lines.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from arm_motion import orchestrator
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="pick_place",
+                        help="scenario name in config/scenarios/ or a YAML file (default pick_place)")
+    parser.add_argument("--controller", default="ctc", choices=orchestrator.CONTROL_LAWS,
+                        help="control law: computed torque (ctc) or PD plus gravity (pdg)")
+    parser.add_argument("--spline", default="clamped", choices=orchestrator.SPLINES,
+                        help="cubic spline end conditions (default clamped: at rest at both ends)")
+    parser.add_argument("--mode", default="lockstep", choices=orchestrator.MODES,
+                        help="lockstep (deterministic) or realtime (wall clock at rate_hz)")
+    parser.add_argument("--transport", default="dds", choices=orchestrator.TRANSPORTS,
+                        help="dds: three node processes and a recorder; inproc: the same cores "
+                             "in this process, no DDS and no bag")
+    parser.add_argument("--robot", metavar="FILE", help="plant's robot description YAML")
+    parser.add_argument("--controller-robot", metavar="FILE",
+                        help="controller's model (default: the plant's), e.g. a wrong one on purpose")
+    parser.add_argument("--gains", metavar="FILE", help="ROS parameter YAML (default config/gains.yaml)")
+    parser.add_argument("--points-per-segment", type=int, metavar="N",
+                        help="Cartesian via points per segment (default from the parameter file)")
+    parser.add_argument("--out", metavar="DIR",
+                        help="output directory (default runs/<scenario>-<controller>-<time>/)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and arm.gif")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _options(args) -> orchestrator.RunOptions:
+    return orchestrator.RunOptions(
+        scenario=args.scenario, controller=args.controller, spline=args.spline, mode=args.mode,
+        transport=args.transport, robot=args.robot, controller_robot=args.controller_robot,
+        gains=args.gains, out=args.out, points_per_segment=args.points_per_segment,
+        progress=not args.quiet, plots=not args.no_plots)
+
+
+def _cmd_run(args) -> int:
+    result = orchestrator.run(_options(args))
+    m = result.metrics
+    print(f"{m['run']['scenario']} {m['run']['controller'].upper()} ({m['run']['spline']}, "
+          f"{m['run']['mode']}, {m['run']['transport']}): {m['samples']} samples")
+    print("  RMS error deg   " + " ".join(f"{x:.2e}" for x in m["rms_error_deg"]))
+    print("  final error deg " + " ".join(f"{x:.2e}" for x in m["final_error_deg"]))
+    print("  max torque N m  " + " ".join(f"{x:.2f}" for x in m["max_abs_torque_nm"]))
+    print(f"  output: {result.out_dir}/ (metrics.json, report.md"
+          f"{', bag/' if result.bag else ''}{', plots' if result.plots else ''})")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from arm_motion.compare import compare
+    report = compare(out=args.out, transport=args.transport, mode=args.mode,
+                     progress=not args.quiet, plots=not args.no_plots)
+    print(report.tables)
+    print(f"report and plots: {report.path}")
+    return 0
+
+
+def _robot(path):
+    from arm_model import Robot
+    return Robot.from_yaml(path) if path else Robot.default()
+
+
+def _cmd_fk(args) -> int:
+    robot = _robot(args.robot)
+    q = np.asarray(args.q, dtype=float)
+    if q.size != robot.n:
+        raise ValueError(f"fk: expected {robot.n} joint values, got {q.size}")
+    pose = robot.fkine(q if args.rad else np.radians(q))
+    from scipy.spatial.transform import Rotation
+    zyz = np.degrees(Rotation.from_matrix(pose[:3, :3]).as_euler("ZYZ"))
+    print("position m     " + " ".join(f"{x:.6f}" for x in pose[:3, 3]))
+    print("zyz deg        " + " ".join(f"{x:.4f}" for x in zyz))
+    print("rotation\n" + "\n".join("  " + " ".join(f"{x:9.6f}" for x in row)
+                                   for row in pose[:3, :3]))
+    return 0
+
+
+def _cmd_ik(args) -> int:
+    from scipy.spatial.transform import Rotation
+    robot = _robot(args.robot)
+    pose = np.eye(4)
+    pose[:3, 3] = [args.x, args.y, args.z]
+    pose[:3, :3] = Rotation.from_euler("ZYZ", np.radians(args.zyz_deg)).as_matrix()
+    seed = None if args.seed_deg is None else np.radians(args.seed_deg)
+    if seed is not None and seed.size != robot.n:
+        raise ValueError(f"ik: --seed-deg expects {robot.n} values, got {seed.size}")
+    q = robot.ikine(pose, seed)
+    print("q deg " + " ".join(f"{x:.6f}" for x in np.degrees(q)))
+    return 0
+
+
+def _cmd_urdf(args) -> int:
+    from arm_motion.urdf import robot_urdf
+    print(robot_urdf(_robot(args.robot)))
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="arm-motion", description=__doc__.splitlines()[0])
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="one scenario with one controller",
+                         description="Run a scenario: planner, controller and simulator as three "
+                                     "processes over DDS (or in process), with a bag, metrics, "
+                                     "plots and a report.")
+    _add_run_arguments(run)
+    run.set_defaults(func=_cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="the paper's comparison: step and pick-and-place, "
+                                          "CTC against PD+G, both splines")
+    cmp_.add_argument("--out", default="runs/compare", metavar="DIR",
+                      help="where the report and plots go (default runs/compare)")
+    cmp_.add_argument("--transport", default="dds", choices=orchestrator.TRANSPORTS)
+    cmp_.add_argument("--mode", default="lockstep", choices=orchestrator.MODES)
+    cmp_.add_argument("--no-plots", action="store_true", help="skip plots")
+    cmp_.add_argument("--quiet", action="store_true", help="no progress bars")
+    cmp_.set_defaults(func=_cmd_compare)
+
+    fk = sub.add_parser("fk", help="forward kinematics of joint angles (degrees)")
+    fk.add_argument("q", nargs="+", type=float, metavar="Q", help="joint angles, deg")
+    fk.add_argument("--rad", action="store_true", help="the angles are in radians")
+    fk.add_argument("--robot", metavar="FILE")
+    fk.set_defaults(func=_cmd_fk)
+
+    ik = sub.add_parser("ik", help="inverse kinematics of a flange pose")
+    ik.add_argument("x", type=float, help="flange position x, m, base frame")
+    ik.add_argument("y", type=float, help="m")
+    ik.add_argument("z", type=float, help="m")
+    ik.add_argument("--zyz-deg", nargs=3, type=float, default=[0.0, 180.0, 0.0],
+                    metavar=("A", "B", "C"), help="orientation, ZYZ Euler angles in degrees "
+                                                  "(default 0 180 0: tool pointing down)")
+    ik.add_argument("--seed-deg", nargs="+", type=float, metavar="Q",
+                    help="joint angles (deg) the branch should be nearest (default zeros)")
+    ik.add_argument("--robot", metavar="FILE")
+    ik.set_defaults(func=_cmd_ik)
+
+    urdf = sub.add_parser("urdf", help="print a URDF generated from the DH table")
+    urdf.add_argument("--robot", metavar="FILE")
+    urdf.set_defaults(func=_cmd_urdf)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except orchestrator.RunError as exc:
+        print(f"arm-motion: run failed: {exc}", file=sys.stderr)
+        return 1
+    except (ValueError, FileNotFoundError) as exc:  # DescriptionError, ScenarioError, IKError ...
+        print(f"arm-motion: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("arm-motion: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,407 @@
+"""The orchestrator: one run of the suite, over DDS (three node processes and a recorder) or
+in process, then metrics, plots and a report from what was recorded.
+
+Over DDS every child gets a fresh ROS_DOMAIN_ID (unless one is set) and
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, is watched while it runs, and is ended by PID
+(SIGINT, then SIGTERM, then SIGKILL). A node that fails ends the run with its last log lines.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from arm_model import Robot, config_file
+from arm_model.description import read_yaml
+from arm_motion.processes import NodeProcess, command, fresh_domain_id, ros_environment
+
+CONTROL_LAWS = ("ctc", "pdg")
+SPLINES = ("clamped", "natural")
+MODES = ("lockstep", "realtime")
+TRANSPORTS = ("dds", "inproc")
+NODE_SECTIONS = ("arm_planner", "arm_controller", "arm_simulator")
+_START_TIMEOUT_S = 60.0  # wall s for a node to come up (first numba compile included)
+
+
+class RunError(RuntimeError):
+    """A run failed; the message names the node and carries its last log lines."""
+
+
+@dataclass
+class RunOptions:
+    """What ``arm-motion run`` asks for. Files may be None (the shipped defaults)."""
+
+    scenario: str = "pick_place"
+    controller: str = "ctc"
+    spline: str = "clamped"
+    mode: str = "lockstep"
+    transport: str = "dds"
+    robot: str | None = None
+    controller_robot: str | None = None
+    gains: str | None = None
+    out: str | None = None
+    points_per_segment: int | None = None
+    progress: bool = True
+    plots: bool = True
+
+    def __post_init__(self):
+        for name, allowed in (("controller", CONTROL_LAWS), ("spline", SPLINES),
+                              ("mode", MODES), ("transport", TRANSPORTS)):
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ValueError(f"--{name}: expected one of {', '.join(allowed)}, got {value!r}")
+        if self.transport == "inproc" and self.mode == "realtime":
+            raise ValueError("--mode realtime needs --transport dds (in process there is no wall "
+                             "clock loop)")
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    metrics: dict
+    bag: Path | None = None
+    plots: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------------------
+# Preparing a run
+
+
+@dataclass
+class Prepared:
+    options: RunOptions
+    plant_robot: Robot
+    controller_robot: Robot
+    scenario: object
+    plan: object
+    parameters: dict  # node section -> ros__parameters
+    out_dir: Path
+
+
+def _description_path(value: str | None) -> Path:
+    if not value:
+        return config_file("robot.yaml")
+    path = Path(value).expanduser()
+    return path if path.is_absolute() or path.is_file() else config_file(value)
+
+
+def load_gains(path: str | None) -> dict:
+    """The ROS parameter file as {node section: parameters}; errors name the file and key."""
+    source = Path(path).expanduser() if path else config_file("gains.yaml")
+    data = read_yaml(source)
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: expected a mapping of node names to ros__parameters")
+    sections = {}
+    for node, body in data.items():
+        if node not in NODE_SECTIONS:
+            raise ValueError(f"{source}: {node}: expected one of the nodes "
+                             f"{', '.join(NODE_SECTIONS)}")
+        if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
+            raise ValueError(f"{source}: {node}.ros__parameters: expected a mapping")
+        sections[node] = dict(body["ros__parameters"])
+    return sections
+
+
+def prepare(options: RunOptions) -> Prepared:
+    """Load robots and scenario, plan it, and build the three nodes' parameters."""
+    from arm_planner.planner import DEFAULT_POINTS_PER_SEGMENT, make_plan
+    from arm_planner.scenario import load_scenario, resolve
+
+    plant_path = _description_path(options.robot)
+    controller_path = _description_path(options.controller_robot or options.robot)
+    plant_robot = Robot.from_yaml(plant_path)
+    controller_robot = Robot.from_yaml(controller_path)
+    scenario_path = resolve(options.scenario)
+    scenario = load_scenario(scenario_path, controller_robot)
+    gains = load_gains(options.gains)
+    points = options.points_per_segment or int(
+        gains.get("arm_planner", {}).get("points_per_segment", DEFAULT_POINTS_PER_SEGMENT))
+    plan = make_plan(scenario, controller_robot, options.spline, points)
+
+    rate = float(gains.get("arm_simulator", {}).get("rate_hz", 1000.0))
+    parameters = {section: dict(gains.get(section, {})) for section in NODE_SECTIONS}
+    parameters["arm_planner"].update(
+        scenario_file=str(scenario_path), spline=options.spline, points_per_segment=points,
+        robot_description_file=str(controller_path), start_delay=0.0)
+    parameters["arm_controller"].update(
+        control_law=options.controller, robot_description_file=str(controller_path),
+        wait_for_trajectory=True, rate_hz=rate, loop_mode=options.mode)
+    parameters["arm_simulator"].update(
+        mode=options.mode, robot_description_file=str(plant_path),
+        initial_positions=[float(x) for x in scenario.initial_positions],
+        duration=float(plan.duration), rate_hz=rate)
+
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    out_dir = Path(options.out) if options.out else \
+        Path("runs") / f"{scenario.name}-{options.controller}-{stamp}"
+    return Prepared(options, plant_robot, controller_robot, scenario, plan, parameters, out_dir)
+
+
+def write_parameters(prepared: Prepared, path: Path) -> Path:
+    document = {section: {"ros__parameters": values}
+                for section, values in prepared.parameters.items()}
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+# ----------------------------------------------------------------------------------------------
+# Running
+
+
+class _Interrupted(Exception):
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, _frame):
+    raise _Interrupted(signum)
+
+
+def run(options: RunOptions) -> RunResult:
+    """One run; writes the output directory and returns its metrics. Raises RunError."""
+    prepared = prepare(options)
+    prepared.out_dir.mkdir(parents=True, exist_ok=True)
+    write_parameters(prepared, prepared.out_dir / "parameters.yaml")
+    if options.transport == "inproc":
+        tracking, planned = _run_inproc(prepared)
+        bag = None
+    else:
+        bag = _run_dds(prepared)
+        tracking, planned = None, None
+    return _report(prepared, tracking, planned, bag)
+
+
+def _run_inproc(prepared: Prepared):
+    from arm_motion.bag import Tracking
+    from arm_motion.inproc import run_closed_loop
+
+    sim = prepared.parameters["arm_simulator"]
+    ctl = prepared.parameters["arm_controller"]
+    result = run_closed_loop(
+        prepared.plant_robot, prepared.controller_robot, law=prepared.options.controller,
+        kp=np.asarray(ctl.get("kp", [900.0] * prepared.plant_robot.n), dtype=float),
+        kv=np.asarray(ctl.get("kv", [60.0] * prepared.plant_robot.n), dtype=float),
+        trajectory=prepared.plan.trajectory, trajectory_start=0.0,
+        rate_hz=float(sim["rate_hz"]), duration=float(sim["duration"]),
+        initial_positions=np.asarray(sim["initial_positions"], dtype=float),
+        substeps=int(sim.get("substeps", 1)))
+    if result.divergence is not None:
+        raise RunError(f"the plant diverged: {result.divergence}")
+    tracking = Tracking(t=result.t, joint_names=prepared.plant_robot.joint_names, q=result.q,
+                        qd=result.qd, tau=result.tau_applied, q_d=result.q_d, qd_d=result.qd_d,
+                        qdd_d=result.qdd_d)
+    planned = None
+    if prepared.scenario.kind == "cartesian":
+        planned = np.array([prepared.controller_robot.fkine(q)[:3, 3]
+                            for q in prepared.plan.trajectory.positions])
+    return tracking, planned
+
+
+def _run_dds(prepared: Prepared) -> Path:
+    options = prepared.options
+    out = prepared.out_dir
+    params_file = out / "parameters.yaml"
+    bag_path = out / "bag"
+    if bag_path.exists():
+        raise RunError(f"{bag_path} exists already: choose another --out")
+    domain = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else \
+        fresh_domain_id()
+    env = ros_environment(domain)
+    logs = out / "logs"
+    duration = float(prepared.parameters["arm_simulator"]["duration"])
+    started: dict[str, NodeProcess] = {}
+
+    def start(name, parameters=None, params=True):
+        started[name] = NodeProcess(name, command(name, parameters,
+                                                  params_file if params else None), env, logs)
+        return started[name]
+
+    previous = {sig: signal.signal(sig, _raise_interrupted)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        recorder = start("recorder", {"output": str(bag_path)}, params=False)
+        _await(recorder, "recording", started)
+        start("planner")
+        controller = start("controller")
+        _await(controller, "trajectory accepted", started)
+        simulator = start("simulator")
+        _supervise(simulator, started, duration, options.progress, domain)
+    except _Interrupted as interrupt:
+        _shutdown(started)
+        raise RunError(f"interrupted by {interrupt}: every node ended; the bag holds what was "
+                       f"recorded until then ({bag_path})") from None
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    failures = _shutdown(started)
+    if failures:
+        raise RunError(failures)
+    return bag_path
+
+
+def _await(proc: NodeProcess, pattern: str, started: dict) -> None:
+    deadline = time.monotonic() + _START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        if proc.wait_for_log(pattern, 0.5):
+            return
+        _check_alive(started, exclude=())
+    raise RunError(f"{proc.name} did not log {pattern!r} within {_START_TIMEOUT_S:g} s; its last "
+                   f"lines:\n{proc.log_tail()}")
+
+
+def _check_alive(started: dict, exclude=("simulator",)) -> None:
+    for name, proc in started.items():
+        if name in exclude:
+            continue
+        code = proc.poll()
+        if code is not None:
+            _shutdown(started)
+            raise RunError(f"{name} exited with code {code} during the run; its last lines:\n"
+                           f"{proc.log_tail()}")
+
+
+def _supervise(simulator: NodeProcess, started: dict, duration: float, progress: bool,
+               domain: int) -> None:
+    """Wait for the simulator to reach its duration, watching every node; a progress bar in
+    sim time, read from the simulator's /clock."""
+    clock = _ClockWatcher(domain) if progress else None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=duration, unit="s", desc="sim time", leave=False,
+                   bar_format="{desc} {n:.2f}/{total:.2f} s |{bar}| {elapsed}")
+    wall_limit = time.monotonic() + _START_TIMEOUT_S + 30.0 * max(duration, 1.0)
+    try:
+        while True:
+            code = simulator.wait(0.1 if clock is None else 0.0)
+            if clock is not None:
+                now = clock.spin(0.1)
+                if bar is not None and now is not None:
+                    bar.update(min(now, duration) - bar.n)
+            if code is not None:
+                if code != 0:
+                    _shutdown(started)
+                    raise RunError(f"simulator exited with code {code}; its last lines:\n"
+                                   f"{simulator.log_tail()}")
+                return
+            _check_alive(started)
+            if time.monotonic() > wall_limit:
+                _shutdown(started)
+                raise RunError(f"the run took longer than its wall-clock limit; simulator's last "
+                               f"lines:\n{simulator.log_tail()}")
+    finally:
+        if bar is not None:
+            bar.close()
+        if clock is not None:
+            clock.close()
+
+
+class _ClockWatcher:
+    """The orchestrator's own small node: the latest /clock, for the progress bar."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self._rclpy = rclpy
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("arm_orchestrator", context=self.context)
+        self.now = None
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(Clock, "/clock", self._on_clock, qos)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on_clock(self, msg) -> None:
+        self.now = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def spin(self, timeout: float):
+        self.executor.spin_once(timeout_sec=timeout)
+        return self.now
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def _shutdown(started: dict) -> str:
+    """End every child by PID, the recorder last so it records to the end; returns failures."""
+    failures = []
+    order = [name for name in started if name != "recorder"] + \
+        (["recorder"] if "recorder" in started else [])
+    for name in order:
+        proc = started[name]
+        if name == "recorder":
+            time.sleep(0.3)  # let the last messages in flight arrive
+        already = proc.poll()
+        code = proc.stop()
+        if already is None and code not in (0, -signal.SIGINT, 130):
+            failures.append(f"{name} did not end cleanly (exit code {code}); its last lines:\n"
+                            f"{proc.log_tail()}")
+    return "\n".join(failures)
+
+
+# ----------------------------------------------------------------------------------------------
+# Results
+
+
+def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResult:
+    from arm_motion.bag import join_tracking, planned_positions, read_bag
+    from arm_motion.metrics import compute_metrics
+
+    if bag is not None:
+        recorded = read_bag(bag)
+        tracking = join_tracking(recorded)
+        planned = planned_positions(recorded)
+    metrics = compute_metrics(tracking.t, tracking.q, tracking.q_d, tracking.tau,
+                              prepared.plant_robot, tracking.joint_names)
+    options = prepared.options
+    metrics["run"] = {"scenario": prepared.scenario.name, "controller": options.controller,
+                      "spline": options.spline, "mode": options.mode,
+                      "transport": options.transport, "time_scale": prepared.plan.time_scale}
+    out = prepared.out_dir
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    plots = {}
+    if options.plots:
+        from arm_motion.plots import plot_run
+        title = f"{prepared.scenario.name} {options.controller.upper()} ({options.spline})"
+        plots = plot_run(tracking, prepared.plant_robot, out, planned, title)
+    (out / "report.md").write_text(run_report(metrics, plots, bag))
+    return RunResult(out, metrics, bag, plots)
+
+
+def run_report(metrics: dict, plots: dict, bag: Path | None) -> str:
+    run = metrics["run"]
+    lines = [f"# {run['scenario']}: {run['controller'].upper()}, {run['spline']} spline, "
+             f"{run['mode']} over {run['transport']}", "",
+             f"{metrics['samples']} samples over {metrics['duration_s']:.3f} s of sim time.", "",
+             "| joint | RMS error deg | max abs error deg | final error deg | max abs torque N m |",
+             "|---|---|---|---|---|"]
+    for k, name in enumerate(metrics["joint_names"]):
+        lines.append(f"| {name} | {metrics['rms_error_deg'][k]:.3e} | "
+                     f"{metrics['max_abs_error_deg'][k]:.3e} | {metrics['final_error_deg'][k]:.3e} "
+                     f"| {metrics['max_abs_torque_nm'][k]:.3f} |")
+    cart = metrics.get("cartesian")
+    if cart:
+        p, o = cart["position_error_m"], cart["orientation_error_deg"]
+        lines += ["", f"Flange position error: RMS {p['rms']:.3e} m, max {p['max']:.3e} m, "
+                  f"final {p['final']:.3e} m.",
+                  f"Flange orientation error: RMS {o['rms']:.3e} deg, max {o['max']:.3e} deg, "
+                  f"final {o['final']:.3e} deg."]
+    if bag is not None:
+        lines += ["", f"Bag (rosbag2, MCAP): `{bag.name}/`."]
+    if plots:
+        lines += [""] + [f"![{name}]({name})" for name in plots]
+    return "\n".join(lines) + "\n"
