@@ -170,7 +170,8 @@ class Simulator:
         values = np.asarray(data, dtype=float)
         if not np.isfinite(values).all():
             i = int(np.argmin(np.isfinite(values)))
-            self._reject(f"data[{i}] ({self.names[i]}): expected a finite torque, got {values[i]!r}")
+            self._reject(f"data[{i}] ({self.names[i]}): expected a finite torque, "
+                         f"got {float(values[i])!r}")
             return
         self.received[:] = values
         self.received_at = time.perf_counter()

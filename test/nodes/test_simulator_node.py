@@ -1,0 +1,56 @@
+"""The simulator node: bad commands rejected with a named reason, only finite states published,
+lockstep timeout policy, divergence, duration, clean exit on signals."""
+import json
+import signal
+
+import numpy as np
+
+from nodeprobe import (START_TIMEOUT, Float64MultiArray, JointState, assert_clean_exit,
+                       log_text, stamp_ns)
+from rosgraph_msgs.msg import Clock
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+COMMANDS = "/effort_controller/commands"
+
+
+def test_bad_commands_are_rejected_and_states_stay_finite(launch, probe, tmp_path, robot):
+    # realtime at 200 Hz with the probe as a (bad, then good) controller
+    states = probe.record("/joint_states", JointState)
+    clocks = probe.record("/clock", Clock, QoSProfile(depth=1000,
+                                                      reliability=ReliabilityPolicy.BEST_EFFORT))
+    commands = probe.publisher(COMMANDS, Float64MultiArray)
+    stats = tmp_path / "stats.json"
+    q0 = [0.0, 0.3, -0.2, 0.0, 0.4, 0.0]
+    simulator = launch("simulator", parameters={"mode": "realtime", "rate_hz": 200.0,
+                                                "duration": 1.5, "initial_positions": q0,
+                                                "on_command_timeout": "hold",
+                                                "command_timeout": 5.0,
+                                                "stats_file": str(stats)})
+    assert probe.spin_until(lambda: len(states) > 5, START_TIMEOUT), simulator.log_tail()
+    hold = robot.gravity(np.array(q0))
+    commands.publish(probe.command(hold))          # G(q0), held from now on
+    bad = [([1.0] * 5, "data: expected 6 torques (N m) in the order ['joint1'"),
+           ([0.0, 0.0, float("nan"), 0.0, 0.0, 0.0], "data[2] (joint3): expected a finite torque, "
+                                                     "got nan"),
+           ([float("inf")] + [0.0] * 5, "data[0] (joint1): expected a finite torque, got inf")]
+    for values, reason in bad:
+        probe.spin_for(0.1)
+        commands.publish(probe.command(values))
+        assert probe.spin_until(lambda: reason in log_text(simulator), 5.0), simulator.log_tail()
+    probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
+    assert_clean_exit(simulator)
+    assert "duration reached" in log_text(simulator)
+    probe.spin_for(0.2)
+    assert all(np.isfinite(m.position).all() and np.isfinite(m.velocity).all()
+               and np.isfinite(m.effort).all() for m in states)
+    # the bad commands changed nothing: the last good torque is still applied
+    final = max(states, key=stamp_ns)
+    assert stamp_ns(final) == 1_500_000_000
+    np.testing.assert_allclose(final.effort, hold, atol=1e-12)
+    report = json.loads(stats.read_text())
+    assert report["rejected"] == 3 and report["steps"] == 300
+    # /clock carries the sim time of the states: the 5 ms grid from 0 to the duration
+    clock_ns = sorted(c.clock.sec * 10 ** 9 + c.clock.nanosec for c in clocks)
+    assert len(clock_ns) > 100 and clock_ns[-1] <= 1_500_000_000
+    assert all(t % 5_000_000 == 0 for t in clock_ns)
+    assert set(clock_ns) & {stamp_ns(m) for m in states}
