@@ -460,17 +460,24 @@ _OP_DATA_END = 0x0F
 
 @dataclass(frozen=True)
 class Recovery:
-    """What ``recover_bag`` did: messages per topic kept, bytes of the torn tail discarded."""
+    """What ``recover_bag`` did: messages kept per topic, bytes discarded at the end of the
+    file, where the truncated original was kept, and why the scan stopped ("torn record",
+    "end of file", "malformed record at byte ...")."""
 
     path: Path
     recovered: bool
     counts: dict[str, int]
     discarded_bytes: int
     original: Path | None
+    stop: str
 
 
 class _Truncated(Exception):
-    pass
+    """A record runs past the end of the data."""
+
+
+class _Malformed(Exception):
+    """A complete record whose content does not parse."""
 
 
 def _take(buf: memoryview, pos: int, size: int) -> tuple[memoryview, int]:
@@ -490,61 +497,77 @@ def _string(buf: memoryview, pos: int) -> tuple[str, int]:
     return bytes(chunk).decode(), pos
 
 
-def _scan_records(buf: memoryview, schemas: dict, channels: dict, messages: list,
-                  top_level: bool) -> int:
-    """Parse MCAP records of ``buf`` (MCAP spec: opcode u8, length u64, body).
-
-    Returns the end of the last complete record; stops at the first incomplete one.
-    """
+def _parse_record(op: int, body: memoryview, schemas: dict, channels: dict, messages: list,
+                  top_level: bool) -> None:
+    """Take one MCAP record (MCAP spec) into schemas, channels and messages."""
     from rosbags.rosbag2.metadata import parse_qos
 
+    if op == _OP_SCHEMA:
+        sid, p = _u(body, 0, "<H")
+        name, p = _string(body, p)
+        encoding, p = _string(body, p)
+        data, p = _string(body, p)
+        schemas[sid] = (name, encoding, data)
+    elif op == _OP_CHANNEL:
+        cid, p = _u(body, 0, "<H")
+        sid, p = _u(body, p, "<H")
+        topic, p = _string(body, p)
+        encoding, p = _string(body, p)
+        length, p = _u(body, p, "<I")
+        meta, _ = _take(body, p, length)
+        qos, q = [], 0
+        while q < len(meta):
+            key, q = _string(meta, q)
+            value, q = _string(meta, q)
+            if key == "offered_qos_profiles":
+                qos = parse_qos(value)
+        channels[cid] = (topic, sid, encoding, qos)
+    elif op == _OP_MESSAGE:
+        # channel id u16, sequence u32, log time u64, publish time u64, then the payload
+        cid, _, log_time, _ = struct.unpack_from("<HIQQ", body, 0)
+        messages.append((cid, log_time, bytes(body[22:])))
+    elif op == _OP_CHUNK and top_level:
+        _, _, _, crc = struct.unpack_from("<QQQI", body, 0)
+        compression, p = _string(body, 28)
+        length, p = _u(body, p, "<Q")
+        records, _ = _take(body, p, length)
+        if compression:
+            # The recorder never compresses; such a chunk comes from another writer.
+            raise _Malformed(f"chunk compression {compression!r} is not supported by recovery")
+        if crc and crc != crc32(records):
+            raise _Malformed("chunk checksum mismatch")
+        # All or nothing: a chunk's messages are kept only if every record in it parses.
+        inner: tuple[dict, dict, list] = ({}, {}, [])
+        end, reason = _scan_records(records, *inner, top_level=False)
+        if end != len(records):
+            raise _Malformed(f"inside a chunk: {reason}")
+        schemas.update(inner[0])
+        channels.update(inner[1])
+        messages.extend(inner[2])
+
+
+def _scan_records(buf: memoryview, schemas: dict, channels: dict, messages: list,
+                  top_level: bool) -> tuple[int, str]:
+    """Parse the MCAP records of ``buf`` (each: opcode u8, length u64, body).
+
+    Returns (end of the last record taken, why the scan stopped); it stops at the first record
+    that is incomplete (the tail torn by a kill) or does not parse, and at the data end.
+    """
     pos = good = 0
     while pos < len(buf):
         try:
             op, pos = _u(buf, pos, "<B")
             size, pos = _u(buf, pos, "<Q")
             body, pos = _take(buf, pos, size)
+            if op in (_OP_FOOTER, _OP_DATA_END) and top_level:
+                return pos, "data end"
+            _parse_record(op, body, schemas, channels, messages, top_level)
         except _Truncated:
-            break
-        if op == _OP_SCHEMA:
-            sid, p = _u(body, 0, "<H")
-            name, p = _string(body, p)
-            encoding, p = _string(body, p)
-            data, p = _string(body, p)
-            schemas[sid] = (name, encoding, data)
-        elif op == _OP_CHANNEL:
-            cid, p = _u(body, 0, "<H")
-            sid, p = _u(body, p, "<H")
-            topic, p = _string(body, p)
-            encoding, p = _string(body, p)
-            length, p = _u(body, p, "<I")
-            meta, qos = body[p:p + length], []
-            q = 0
-            while q < len(meta):
-                key, q = _string(meta, q)
-                value, q = _string(meta, q)
-                if key == "offered_qos_profiles":
-                    qos = parse_qos(value)
-            channels[cid] = (topic, sid, encoding, qos)
-        elif op == _OP_MESSAGE:
-            cid, log_time = struct.unpack_from("<H", body, 0)[0], struct.unpack_from("<Q", body, 6)[0]
-            messages.append((cid, log_time, bytes(body[22:])))
-        elif op == _OP_CHUNK and top_level:
-            _, _, uncompressed, crc = struct.unpack_from("<QQQI", body, 0)
-            compression, p = _string(body, 28)
-            length, p = _u(body, p, "<Q")
-            records, _ = _take(body, p, length)
-            if compression:
-                # The recorder never compresses; a compressed chunk comes from elsewhere.
-                raise BagError(f"chunk compression {compression!r} is not supported by recovery")
-            if crc and crc != crc32(records):
-                break  # a torn chunk: everything before it is good
-            _scan_records(records, schemas, channels, messages, top_level=False)
-        elif op in (_OP_FOOTER, _OP_DATA_END) and top_level:
-            good = pos
-            break
+            return good, "torn record"
+        except (_Malformed, struct.error, UnicodeDecodeError) as exc:
+            return good, f"malformed record at byte {good}: {exc}"
         good = pos
-    return good
+    return good, "end of file"
 
 
 def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
@@ -573,7 +596,7 @@ def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
         try:
             with Reader(path) as reader:
                 counts = {c.topic: c.msgcount for c in reader.connections}
-            return Recovery(path, False, counts, 0, None)
+            return Recovery(path, False, counts, 0, None, "closed bag")
         except ReaderError:
             pass  # metadata present but storage torn: rebuild below
     data = memoryview(source.read_bytes())
@@ -585,10 +608,8 @@ def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
     schemas: dict = {}
     channels: dict = {}
     messages: list = []
-    try:
-        good = 8 + _scan_records(data[8:], schemas, channels, messages, top_level=True)
-    except struct.error as exc:
-        raise BagError(f"{source}: malformed MCAP record ({exc})") from None
+    good, reason = _scan_records(data[8:], schemas, channels, messages, top_level=True)
+    good += len(_MAGIC)
     typestore = _typestore()
     temp = Path(tempfile.mkdtemp(prefix=f".{path.name}.recover-", dir=path.parent))
     try:
@@ -619,7 +640,7 @@ def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
         os.replace(rebuilt / "metadata.yaml", path / "metadata.yaml")
     finally:
         shutil.rmtree(temp, ignore_errors=True)
-    return Recovery(path, True, counts, len(data) - good, original)
+    return Recovery(path, True, counts, len(data) - good, original, reason)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -641,7 +662,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{result.path}: already a closed bag, nothing to do")
             else:
                 print(f"{result.path}: recovered {sum(result.counts.values())} messages, "
-                      f"discarded a torn tail of {result.discarded_bytes} bytes")
+                      f"discarded the last {result.discarded_bytes} bytes ({result.stop}); "
+                      f"the truncated file is kept as {result.original.name}")
             counts = result.counts
         else:
             bag = read_bag(args.bag)

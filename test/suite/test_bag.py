@@ -56,13 +56,38 @@ def test_unclosed_bag_is_refused_then_rebuilt_from_its_flushed_chunks(tmp_path):
         counts = {TOPIC: count} if count else {}
         assert result.recovered and result.counts == counts, cut
         if cut in sizes:
-            assert result.discarded_bytes == 0
-        elif count:
-            assert result.discarded_bytes == cut - sizes[count // 5 - 1]
+            assert result.discarded_bytes == 0 and result.stop == "end of file"
+        else:
+            assert result.stop == "torn record"
+            if count:
+                assert result.discarded_bytes == cut - sizes[count // 5 - 1]
         assert _payloads(bag) == expected[:count]
         assert (bag / f"cut{cut}.mcap.truncated").read_bytes() == data[:cut]
         assert read_bag(bag).counts == counts
+    # The third chunk's length made absurd: the first two chunks are kept, and the scan says why
+    bag = tmp_path / "corrupt"
+    bag.mkdir()
+    broken = bytearray(data[:sizes[3]])
+    broken[sizes[1] + 8] ^= 0xFF  # most significant byte of the record length: absurd size
+    (bag / "corrupt.mcap").write_bytes(bytes(broken))
+    result = recover_bag(bag)
+    assert result.counts == {TOPIC: 10} and result.stop == "torn record"
+    assert _payloads(bag) == expected[:10]
     writer.close()
+
+
+def test_recover_from_the_shell(tmp_path, capsys):
+    from arm_motion.bag import main
+    writer = BagWriter(tmp_path / "bag", {TOPIC: SUITE_TOPICS[TOPIC]})
+    writer.write(TOPIC, 1, _string(1))
+    writer.flush()  # never closed
+    assert main(["recover", str(tmp_path / "bag")]) == 0
+    out = capsys.readouterr().out
+    assert "recovered 1 messages" in out and "bag.mcap.truncated" in out
+    assert main(["info", str(tmp_path / "bag")]) == 0
+    assert "/robot_description  std_msgs/msg/String  1" in capsys.readouterr().out
+    assert main(["info", str(tmp_path / "nothing")]) == 1
+    assert "error: " in capsys.readouterr().err
 
 
 def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
