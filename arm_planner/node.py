@@ -10,7 +10,8 @@ Parameters
   points_per_segment (int)       via-point steps per Cartesian segment (>= 1)
   robot_description_file (str)   robot YAML (absolute or relative to config/); "" = default arm
   start_delay (double, s)        sim time of the initial trajectory's time zero (its stamp)
-  replan_lead (double, s)        a replan starts this long after the latest /joint_states stamp
+  replan_lead (double, s)        a replan starts this long after the /joint_states stamp it uses
+  state_timeout (double, s)      a replan waits this long for a /joint_states message
 
 Topics
   publishes /arm_controller/joint_trajectory (trajectory_msgs/JointTrajectory, reliable,
@@ -20,7 +21,11 @@ Topics
     fkine of every knot; header.stamp as the trajectory's, each pose's stamp = time from start
   subscribes /arm_planner/cartesian_path (nav_msgs/Path, frame base_link or ""): flange poses,
     each PoseStamped's stamp = its time from the start; planned from the current joint state
-  subscribes /joint_states (sensor_msgs/JointState): the current state and sim time
+  subscribes /joint_states (sensor_msgs/JointState, best effort) only while a replan waits:
+    the first message after the path gives the current state and sim time
+
+A replan starts from the current joint positions at rest (clamped: zero velocity); if the first
+pose has t > 0 the arm moves there in joint space, if t = 0 it must be the current flange pose.
 """
 from __future__ import annotations
 
@@ -73,6 +78,7 @@ PARAMETERS = (  # name, default (its type is the expected one), description
     ("robot_description_file", "", "robot YAML, absolute or relative to config/; '' = default"),
     ("start_delay", 0.0, "s, sim time of the initial trajectory's time zero"),
     ("replan_lead", 0.1, "s, a replan starts this long after the latest /joint_states stamp"),
+    ("state_timeout", 1.0, "s, a replan waits this long for /joint_states, then is rejected"),
 )
 
 
@@ -170,8 +176,12 @@ class PlannerNode(Node):
         self._read_parameters()
         self.trajectory_pub = self.create_publisher(JointTrajectoryMsg, TRAJECTORY_TOPIC, LATCHED)
         self.path_pub = self.create_publisher(PathMsg, PLANNED_PATH_TOPIC, LATCHED)
-        self.latest_state: JointState | None = None
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, STATE_QOS)
+        # /joint_states comes at the simulator's rate (1 kHz): a standing subscription would
+        # cost a quarter of a core in rclpy callbacks, so the node subscribes only while a
+        # replan waits for the current state.
+        self.pending: CartesianPath | None = None
+        self.state_sub = None
+        self.state_timer = None
         self.create_subscription(PathMsg, CARTESIAN_PATH_TOPIC, self._on_path, REQUEST_QOS)
         if self.scenario is not None:
             self._plan_scenario()
@@ -199,6 +209,10 @@ class PlannerNode(Node):
             if not math.isfinite(value[name]) or value[name] < 0.0:
                 raise StartupError(f"parameter {name}: expected a time >= 0 s, "
                                    f"got {value[name]!r}")
+        if not math.isfinite(value["state_timeout"]) or value["state_timeout"] <= 0.0:
+            raise StartupError(f"parameter state_timeout: expected a time > 0 s, "
+                               f"got {value['state_timeout']!r}")
+        self.state_timeout = value["state_timeout"]
         self.spline = value["spline"]
         self.points_per_segment = value["points_per_segment"]
         self.start_delay = value["start_delay"]
@@ -226,15 +240,60 @@ class PlannerNode(Node):
             f"{result.trajectory.duration:.6g} s, stamp {self.start_delay:.6g} s{scaled}")
 
     # -- run time -----------------------------------------------------------
-    def _on_state(self, msg: JointState):
-        self.latest_state = msg
+    def _on_path(self, msg: PathMsg):
+        try:
+            path = cartesian_path_from_msg(msg)
+        except PathError as exc:
+            self._reject(exc)
+            return
+        if self.pending is not None:
+            self.get_logger().warning(f"{CARTESIAN_PATH_TOPIC}: a newer path replaces the one "
+                                      f"waiting for {JOINT_STATES_TOPIC}")
+        self.pending = path
+        if self.state_sub is None:
+            self.state_sub = self.create_subscription(JointState, JOINT_STATES_TOPIC,
+                                                      self._on_state, STATE_QOS)
+            self.state_timer = self.create_timer(self.state_timeout, self._on_state_timeout)
 
-    def _current_state(self) -> tuple[np.ndarray, float]:
+    def _on_state(self, msg: JointState):
+        path, self.pending = self.pending, None
+        self._stop_waiting()
+        if path is None:
+            return
+        try:
+            q_now, now = self._joint_state(msg)
+            limits = self.scenario.limits if self.scenario is not None else LimitOptions()
+            profile = self.scenario.profile if self.scenario is not None else "linear"
+            trajectory, factor = plan_from_state(self.robot, path, q_now, self.spline,
+                                                 self.points_per_segment, limits, profile)
+        except (PathError, PlanningError) as exc:
+            self._reject(exc)
+            return
+        stamp = now + self.replan_lead
+        self._publish(trajectory, stamp)
+        scaled = f", slowed {factor:.4g}x to fit the limits" if factor > 1.0 else ""
+        self.get_logger().info(f"replanned {len(path)} poses: {len(trajectory.times)} points, "
+                               f"{trajectory.duration:.6g} s, stamp {stamp:.9g} s{scaled}")
+
+    def _on_state_timeout(self):
+        self.pending = None
+        self._stop_waiting()
+        self._reject(PathError(f"no {JOINT_STATES_TOPIC} within {self.state_timeout:g} s: the "
+                               f"current joint state is unknown"))
+
+    def _stop_waiting(self):
+        if self.state_timer is not None:
+            self.destroy_timer(self.state_timer)
+            self.state_timer = None
+        if self.state_sub is not None:
+            self.destroy_subscription(self.state_sub)
+            self.state_sub = None
+
+    def _reject(self, reason: Exception):
+        self.get_logger().error(f"{CARTESIAN_PATH_TOPIC} rejected: {reason}; nothing published")
+
+    def _joint_state(self, msg: JointState) -> tuple[np.ndarray, float]:
         """(n,) rad in the robot's joint order and the state's stamp s; PathError if unusable."""
-        msg = self.latest_state
-        if msg is None:
-            raise PathError(f"no {JOINT_STATES_TOPIC} received yet: the current joint state "
-                            f"is unknown")
         if len(msg.position) != len(msg.name):
             raise PathError(f"{JOINT_STATES_TOPIC}: {len(msg.name)} names but "
                             f"{len(msg.position)} positions")
@@ -246,23 +305,6 @@ class PlannerNode(Node):
         if not np.all(np.isfinite(q)):
             raise PathError(f"{JOINT_STATES_TOPIC}: non-finite joint positions {q.tolist()}")
         return q, stamp_seconds(msg.header.stamp)
-
-    def _on_path(self, msg: PathMsg):
-        try:
-            path = cartesian_path_from_msg(msg)
-            q_now, now = self._current_state()
-            limits = self.scenario.limits if self.scenario is not None else LimitOptions()
-            profile = self.scenario.profile if self.scenario is not None else "linear"
-            trajectory, factor = plan_from_state(self.robot, path, q_now, self.spline,
-                                                 self.points_per_segment, limits, profile)
-        except (PathError, PlanningError) as exc:
-            self.get_logger().error(f"{CARTESIAN_PATH_TOPIC} rejected: {exc}; nothing published")
-            return
-        stamp = now + self.replan_lead
-        self._publish(trajectory, stamp)
-        scaled = f", slowed {factor:.4g}x to fit the limits" if factor > 1.0 else ""
-        self.get_logger().info(f"replanned {len(path)} poses: {len(trajectory.times)} points, "
-                               f"{trajectory.duration:.6g} s, stamp {stamp:.9g} s{scaled}")
 
     def _publish(self, trajectory, stamp: float):
         self.trajectory_pub.publish(trajectory_msg(trajectory, stamp))

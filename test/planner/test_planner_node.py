@@ -132,54 +132,61 @@ DOWN = (1.0, 0.0, 0.0, 0.0)  # tool pointing down: Rx(pi)
 
 
 def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launch, probe, robot):
-    planner = launch("planner", parameters={"scenario_file": "step", "replan_lead": 0.25})
+    planner = launch("planner", parameters={"scenario_file": "step", "replan_lead": 0.25,
+                                            "state_timeout": 0.5})
     assert planner.wait_for_log("published scenario 'step'", START_TIMEOUT), planner.log_tail()
     probe.subscribe()
     assert probe.spin_until(lambda: probe.trajectories, MESSAGE_TIMEOUT), planner.log_tail()
     assert len(probe.trajectories[0].points) == 1  # the step: one point held from t = 0
-    state_pub = probe.node.create_publisher(JointState, "/joint_states", RELIABLE)
     path_pub = probe.node.create_publisher(Path, "/arm_planner/cartesian_path", RELIABLE)
-    assert probe.spin_until(lambda: path_pub.get_subscription_count() > 0 and
-                            state_pub.get_subscription_count() > 0, MESSAGE_TIMEOUT)
+    assert probe.spin_until(lambda: path_pub.get_subscription_count() > 0, MESSAGE_TIMEOUT)
+
+    def rejected(reason):
+        return probe.spin_until(lambda: f"rejected: {reason}" in planner.log_path.read_text(),
+                                MESSAGE_TIMEOUT)
 
     good = [(1.0, (0.5, -0.1, -0.3), DOWN), (2.0, (0.5, 0.1, -0.3), DOWN)]
-    # no joint state yet: rejected
-    path_pub.publish(cartesian_path(good))
-    assert planner.wait_for_log("rejected: no /joint_states received yet", MESSAGE_TIMEOUT), \
-        planner.log_tail()
+    path_pub.publish(cartesian_path(good))  # nobody publishes /joint_states yet
+    assert rejected("no /joint_states within 0.5 s"), planner.log_tail()
+
+    # from now on the probe plays the simulator: /joint_states at 100 Hz, names in another order
     q_now = np.radians([10, -20, 40, 0, -30, 5])
-    # published again before each path: the node keeps only the latest (best effort, depth 1)
-    state = joint_state(reversed(robot.joint_names), q_now[::-1], 3.5)  # order by name
-    state_pub.publish(state)
+    state_pub = probe.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    state = [joint_state(reversed(robot.joint_names), q_now[::-1], 3.5)]
+    probe.node.create_timer(0.01, lambda: state_pub.publish(state[0]))
     bad = [
         (cartesian_path([good[1], good[0]]), "pose 1: time: expected a time greater than pose 0's"),
         (cartesian_path(good, frame="map"), "header.frame_id: expected 'base_link', got 'map'"),
         (cartesian_path([(1.0, (0.5, 0.0, -0.3), (0.0, 0.0, 0.0, 0.0))]),
          "poses[0].pose.orientation: expected a unit quaternion"),
-        (cartesian_path([(1.0, (1.5, 0.0, -0.3), DOWN)]), "no IK solution: wrist centre"),
         (Path(), "poses: expected at least one pose, got none"),
+        (cartesian_path([(1.0, (1.5, 0.0, -0.3), DOWN)]), "waypoint 0 (via point 0, t = 1 s, "
+                                                          "position [1.5, 0.0, -0.3] m"),
     ]
     for msg, reason in bad:
-        state_pub.publish(state)
-        probe.spin_until(lambda: False, 0.1)
         path_pub.publish(msg)
-        assert probe.spin_until(lambda: reason in planner.log_path.read_text(), MESSAGE_TIMEOUT), \
-            (reason, planner.log_tail())
+        assert rejected(reason), (reason, planner.log_tail())
+    state[0] = joint_state(robot.joint_names[:5], q_now[:5], 3.5)
+    path_pub.publish(cartesian_path(good))
+    assert rejected("/joint_states: no position for joint 'joint6'"), planner.log_tail()
     probe.spin_until(lambda: False, 0.3)  # anything published for a bad path would arrive now
     assert len(probe.trajectories) == 1 and planner.poll() is None
 
+    state[0] = joint_state(reversed(robot.joint_names), q_now[::-1], 3.5)
     path_pub.publish(cartesian_path(good))
     assert probe.spin_until(lambda: len(probe.trajectories) == 2, MESSAGE_TIMEOUT), \
         planner.log_tail()
     msg = probe.trajectories[1]
     times, positions, velocities, _ = as_arrays(msg)
     assert seconds(msg.header.stamp) == pytest.approx(3.5 + 0.25, abs=1e-9)
-    assert times[0] == 0.0 and times[-1] == pytest.approx(2.0, abs=1e-9)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(2.0, abs=1e-15)
     assert np.abs(positions[0] - q_now).max() < 1e-12  # starts from the current state
     assert np.abs(velocities[[0, -1]]).max() < 1e-12   # clamped: at rest at both ends
     end = robot.fkine(positions[-1])
     assert np.abs(end[:3, 3] - [0.5, 0.1, -0.3]).max() < 1e-9
     assert np.abs(end[:3, :3] - np.diag([1.0, -1.0, -1.0])).max() < 1e-9
+    assert probe.spin_until(lambda: len(probe.paths) == 2, MESSAGE_TIMEOUT)
+    assert len(probe.paths[1].poses) == len(times)
     assert planner.poll() is None
 
 
