@@ -21,7 +21,7 @@ setup(
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
                       "tqdm"],
     extras_require={
-        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy"],
+        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions"],
         "bench": ["pin"],
     },
     zip_safe=True,
