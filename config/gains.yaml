@@ -7,7 +7,8 @@ arm_planner:
     points_per_segment: 10         # via-point steps per Cartesian segment
     robot_description_file: ""
     start_delay: 0.0               # s, sim time of the initial trajectory's time zero
-    replan_lead: 0.1               # s, a replan starts this long after the latest /joint_states
+    replan_lead: 0.1               # s, a replan starts this long after the /joint_states it uses
+    state_timeout: 1.0             # s, a replan waits this long for /joint_states, then rejects
 
 arm_controller:
   ros__parameters:
