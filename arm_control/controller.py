@@ -88,6 +88,7 @@ class Controller:
         self.start_tolerance = float(start_tolerance)
         self.on_start_error = on_start_error
         self.effort_limits = robot.effort_limits
+        self._limited = bool(np.isfinite(self.effort_limits).any())  # skip clip() when unlimited
         self.trajectory: JointTrajectory | None = None
         self.start = 0.0
         self._hold: np.ndarray | None = None
@@ -151,5 +152,5 @@ class Controller:
             tau_raw = computed_torque(self.robot, q, qd, q_d, qd_d, qdd_d, self.kp, self.kv, wrench)
         else:
             tau_raw = pd_gravity(self.robot, q, qd, q_d, qd_d, self.kp, self.kv, self.gravity)
-        return Output(saturate(tau_raw, self.effort_limits), tau_raw, q_d, qd_d, qdd_d,
-                      q_d - q, qd_d - qd)
+        tau = saturate(tau_raw, self.effort_limits) if self._limited else tau_raw
+        return Output(tau, tau_raw, q_d, qd_d, qdd_d, q_d - q, qd_d - qd)

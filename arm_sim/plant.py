@@ -88,6 +88,7 @@ class Plant:
         if self.disturbance.n != n:
             raise ValueError(f"disturbance: expected {n} joints, got {self.disturbance.n}")
         self.effort_limits = robot.effort_limits
+        self._limited = bool(np.isfinite(self.effort_limits).any())  # skip clip() when unlimited
         limits = robot.velocity_limits
         self.velocity_bound = np.where(np.isfinite(limits), velocity_factor * limits, velocity_cap)
         self.k = 0
@@ -118,8 +119,11 @@ class Plant:
     # -- inputs -------------------------------------------------------------
     def applied_torque(self, command: np.ndarray) -> np.ndarray:
         """tau_k = sat(command) + d(t_k), (n,) N m. Advances a noise disturbance by one draw."""
-        return np.clip(command, -self.effort_limits, self.effort_limits) + \
-            self.disturbance.torque(self.t)
+        if self._limited:
+            command = np.clip(command, -self.effort_limits, self.effort_limits)
+        if self.disturbance.kind == "none":
+            return np.array(command, dtype=float)
+        return command + self.disturbance.torque(self.t)
 
     # -- motion -------------------------------------------------------------
     def step(self, command: np.ndarray) -> np.ndarray:
