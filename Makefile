@@ -22,8 +22,9 @@ $(STAMP): setup.py package.xml requirements-ros.txt
 	else echo "ROS_DISTRO=$$ROS_DISTRO: using the system rclpy"; fi
 	@touch $@
 
+# The paper's comparison over DDS in lockstep: tables on stdout, report and plots in runs/compare/
 demo: $(STAMP)
-	$(VENV)/bin/arm-model-demo
+	$(VENV)/bin/arm-motion compare --out runs/compare
 
 test: $(STAMP)
 	$(PY) -m pytest -q
