@@ -160,9 +160,10 @@ def cartesian_path_from_msg(msg: PathMsg) -> CartesianPath:
 
 
 def _config_path(text: str) -> Path:
+    """An absolute path as given; a relative one against config/, then the working directory."""
     path = Path(text).expanduser()
-    if not path.is_absolute() and not path.is_file():
-        path = config_dir() / path
+    if path.is_absolute() or (config_dir() / path).is_file() or not path.is_file():
+        return path if path.is_absolute() else config_dir() / path
     return path
 
 

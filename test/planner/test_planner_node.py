@@ -78,7 +78,8 @@ def as_arrays(msg):
 def test_late_subscriber_receives_the_planned_scenario(launch, probe, robot):
     planner = launch("planner", parameters={"scenario_file": "scenarios/pick_place.yaml",
                                             "points_per_segment": 4, "spline": "natural",
-                                            "start_delay": 0.5})
+                                            "start_delay": 0.5,
+                                            "robot_description_file": "robot.yaml"})
     assert planner.wait_for_log("published scenario 'pick_place'", START_TIMEOUT), \
         planner.log_tail()
     probe.subscribe()  # after the publication: transient local must still deliver it
