@@ -252,7 +252,8 @@ def _stamp_ns(stamp) -> int:
 
 
 def _rows(values: list, n: int, where: str) -> np.ndarray:
-    """(N, n) array of per-message vectors; an empty vector is a NaN row, another length an error."""
+    """(N, n) array of per-message vectors: an empty vector is a NaN row, another length an
+    error naming ``where`` and the message index."""
     out = np.full((len(values), n), np.nan)
     for k, value in enumerate(values):
         if len(value) == n:

@@ -107,8 +107,9 @@ def robot_urdf(robot) -> str:
     """URDF (string) of ``robot``: revolute joints named as the robot's, ``tool0`` = DH frame n.
 
     Joint i turns about z of DH frame i-1, limits from the description (position rad, velocity
-    rad/s, effort N m; an unlimited joint is ``continuous``, an unlimited velocity or effort 0,
-    which URDF parsers read as "not given").
+    rad/s, effort N m). A joint without position limits is ``continuous``; an unlimited velocity
+    or effort is written 0, as URDF has no "unlimited" (robot_state_publisher and RViz ignore
+    both; a simulator reading the URDF would need real values).
     """
     dh = np.asarray(robot.dh)
     n = robot.n
@@ -129,8 +130,9 @@ def robot_urdf(robot) -> str:
         limits = joint.limits
         kind = "revolute" if limits.position is not None else "continuous"
         lower, upper = limits.position if limits.position is not None else (0.0, 0.0)
-        limit = (f'<limit lower="{_fmt(lower)}" upper="{_fmt(upper)}" '
-                 f'effort="{_fmt(limits.effort or 0.0)}" velocity="{_fmt(limits.velocity or 0.0)}"/>'
+        effort, velocity = _fmt(limits.effort or 0.0), _fmt(limits.velocity or 0.0)
+        limit = (f'<limit lower="{_fmt(lower)}" upper="{_fmt(upper)}" effort="{effort}" '
+                 f'velocity="{velocity}"/>'
                  if kind == "revolute" or limits.effort or limits.velocity else "")
         lines.append(f'  <joint name={quoteattr(joint.name)} type="{kind}">'
                      f'<parent link="{parent}"/><child link="{names[i + 1]}"/>{_origin(origin)}'

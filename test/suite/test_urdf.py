@@ -1,4 +1,4 @@
-"""The generated URDF, parsed by yourdfpy (an independent URDF implementation), against the model."""
+"""The generated URDF, parsed by yourdfpy (an independent URDF implementation), vs the model."""
 import io
 import xml.etree.ElementTree as ET
 
