@@ -24,6 +24,13 @@ def _inproc(robot, times, positions, duration, velocities=None):
     return run_closed_loop(robot, trajectory=reference, duration=duration, initial_positions=Q0)
 
 
+def _final(probe, states, duration):
+    """The state at t = duration (the simulator's last message), waiting for its delivery."""
+    final_ns = int(round(duration * 1e9))
+    assert probe.spin_until(lambda: any(stamp_ns(m) == final_ns for m in states), 10.0)
+    return next(m for m in states if stamp_ns(m) == final_ns)
+
+
 def _by_step(messages, rate_hz=1000.0):
     return {int(round(stamp_ns(m) * rate_hz / 1e9)): m for m in messages}
 
@@ -44,7 +51,8 @@ def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_p
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
     assert "duration reached" in log_text(simulator)
-    probe.spin_for(0.3)
+    _final(probe, states, duration)
+    probe.spin_for(0.2)  # the controller's last state messages
 
     truth = _inproc(robot, times, positions, duration)
     received = _by_step(states)
@@ -95,7 +103,9 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
     simulator = launch("simulator", parameters={"duration": duration, "initial_positions": Q0,
                                                 "command_timeout": 20.0})
     probe.spin_for(1.0)
-    first = launch("controller", name="controller_first")
+    # wait_for_trajectory: answers follow the trajectory from the first one, however late
+    # the latched trajectory is discovered
+    first = launch("controller", name="controller_first", parameters={"wait_for_trajectory": True})
     assert probe.spin_until(lambda: any(stamp_ns(m) >= 500_000_000 for m in states),
                             START_TIMEOUT)
     first.signal(signal.SIGINT)
@@ -104,11 +114,12 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
     # the simulator waits while no controller answers
     assert simulator.poll() is None
     assert max(stamp_ns(m) for m in states) < duration * 1e9
-    second = launch("controller", name="controller_second")
+    second = launch("controller", name="controller_second",
+                    parameters={"wait_for_trajectory": True})
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
     truth = _inproc(robot, times, positions, duration, velocities)
-    final = _by_step(states)[int(duration * 1000)]
+    final = _final(probe, states, duration)
     np.testing.assert_allclose(final.position, truth.q_final, rtol=0, atol=1e-12)
     np.testing.assert_allclose(final.velocity, truth.qd_final, rtol=0, atol=1e-12)
     assert "no command within" not in log_text(simulator)
@@ -131,9 +142,43 @@ def test_realtime_loop_holds_the_arm_and_reports_latency(launch, probe, tmp_path
     assert report["answers"] > 1000 and report["latency_p50_us"] < 1000.0
     assert report["late"] + report["answers"] >= 2000
     # CTC holds the first measured position: a one-period delay costs a little accuracy only
-    final = max(states, key=stamp_ns)
-    assert stamp_ns(final) == 2_000_000_000
+    final = _final(probe, states, 2.0)
     np.testing.assert_allclose(final.position, Q0, atol=1e-3)
     assert np.isfinite(final.effort).all()
     controller.signal(signal.SIGTERM)
+    assert_clean_exit(controller)
+
+
+def test_gains_file_disturbance_and_wrench_over_dds_equal_inprocess(launch, probe, robot):
+    # the shipped parameter file, with a seeded noise disturbance and a payload wrench the
+    # controller is told of: node plumbing and YAML types, checked against the cores
+    from arm_model import config_file
+    from arm_sim.disturbance import Disturbance, FlangeWrench
+    duration = 1.0
+    magnitude = [0.5, 0.5, 0.3, 0.05, 0.05, 0.02]
+    wrench = [0.0, 0.0, 15.0, 0.2, 0.0, 0.0]
+    states = probe.record("/joint_states", JointState)
+    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+        probe.trajectory([0.0], [TARGET]))
+    gains = config_file("gains.yaml")
+    controller = launch("controller", params_file=gains,
+                        parameters={"wait_for_trajectory": True, "wrench": wrench,
+                                    "wrench_start": 0.2, "wrench_stop": 0.7})
+    simulator = launch("simulator", params_file=gains,
+                       parameters={"duration": duration, "initial_positions": Q0,
+                                   "disturbance_type": "noise", "disturbance_seed": 42,
+                                   "disturbance_magnitude": magnitude, "wrench": wrench,
+                                   "wrench_start": 0.2, "wrench_stop": 0.7})
+    probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
+    assert_clean_exit(simulator)
+    truth = run_closed_loop(robot, trajectory=Reference(NAMES, [0.0], [TARGET]),
+                            duration=duration, initial_positions=Q0,
+                            disturbance=Disturbance("noise", magnitude, seed=42, n=6),
+                            wrench=FlangeWrench(wrench, 0.2, 0.7), controller_knows_wrench=True)
+    final = _final(probe, states, duration)
+    np.testing.assert_allclose(final.position, truth.q_final, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final.velocity, truth.qd_final, rtol=0, atol=1e-12)
+    # the noise really acted: the applied torque differs from the command by it
+    assert np.abs(truth.tau_applied - truth.tau_command).max() > 0.1
+    controller.signal(signal.SIGINT)
     assert_clean_exit(controller)
