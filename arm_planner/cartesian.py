@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from arm_model import IKError, kinematics
+from arm_model import IKError
 from arm_planner.errors import PathError, PlanningError
 
 # |sin q5| below sin(margin) is too close to the wrist singularity: there q4 and q6 turn about
@@ -178,18 +178,33 @@ def _matrix(position, rotation_matrix) -> np.ndarray:
     return pose
 
 
-def arm_jacobian(robot, q: np.ndarray) -> np.ndarray:
-    """(3, 3) m/rad Jacobian of the wrist centre (base frame) in q1..q3 at q (n,) rad.
+def arm_jacobians(robot, q: np.ndarray) -> np.ndarray:
+    """(m, 3, 3) m/rad Jacobians of the wrist centre (base frame) in q1..q3, for q (m, n) rad.
 
-    The wrist centre is DH frame 4's origin (spherical wrist: a4 = a5 = 0, d5 = 0).
+    The wrist centre is DH frame 4's origin (spherical wrist: a4 = a5 = 0, d5 = 0), so only
+    joints 1-4 place it; all m configurations at once (paper eq. 1 for each joint).
     """
-    frames = kinematics.frames(robot.dh[:4], q[:4])  # the wrist does not move the centre
-    a = frames[:3, :3, 2]  # joint axes z0..z2
-    b = frames[4, :3, 3] - frames[:3, :3, 3]  # origins o0..o2 -> wrist centre
-    # z_i x (p - o_i), written out: np.cross costs more than the rest of this check.
-    return np.array([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
+    q = np.atleast_2d(q)
+    m = len(q)
+    pose = np.broadcast_to(np.eye(4), (m, 4, 4))
+    axes, origins = [], []
+    for i in range(4):
+        a, alpha, d, offset = robot.dh[i]
+        theta = q[:, i] + offset
+        ct, st = np.cos(theta), np.sin(theta)
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        link = np.zeros((m, 4, 4))
+        link[:, 0, 0], link[:, 0, 1], link[:, 0, 2], link[:, 0, 3] = ct, -st * ca, st * sa, a * ct
+        link[:, 1, 0], link[:, 1, 1], link[:, 1, 2], link[:, 1, 3] = st, ct * ca, -ct * sa, a * st
+        link[:, 2, 1], link[:, 2, 2], link[:, 2, 3] = sa, ca, d
+        link[:, 3, 3] = 1.0
+        if i < 3:
+            axes.append(pose[:, :3, 2])
+            origins.append(pose[:, :3, 3])
+        pose = pose @ link
+    centre = pose[:, :3, 3]
+    # columns z_i x (p - o_i), i = 0..2
+    return np.stack([np.cross(z, centre - o) for z, o in zip(axes, origins)], axis=2)
 
 
 def solve_via_points(robot, via: ViaPoints, seed: np.ndarray, *,
@@ -199,19 +214,16 @@ def solve_via_points(robot, via: ViaPoints, seed: np.ndarray, *,
     """Joint angles (m, n) rad of every via point by ``robot.ikine``, each seeded with the last.
 
     seed: (n,) rad, the configuration the path starts from (it picks the IK branch).
-    Raises PlanningError naming the via point, its pose and the reason when a pose is
-    unreachable, within ``wrist_margin`` (rad) of the wrist singularity or ``arm_margin``
-    (m/rad) of an arm singularity, or when the branch (sign of q5, of the arm Jacobian's
-    determinant) changes between neighbours. The result is unwrapped along the path so
-    no joint takes a 2 pi detour.
+    Raises PlanningError naming the first bad via point, its pose and the reason: the pose
+    is unreachable, within ``wrist_margin`` (rad) of the wrist singularity or ``arm_margin``
+    (m/rad) of an arm singularity, or the branch (sign of sin q5, of the arm Jacobian's
+    determinant) changes from the previous via point. The result is unwrapped along the path
+    so no joint takes a 2 pi detour.
     """
     prefix = f"{source}: " if source else ""
     poses = via.poses()
     out = np.empty((len(via), robot.n))
     previous = np.asarray(seed, dtype=float)
-    wrist_offset = float(robot.dh[4, 3])
-    min_sin = math.sin(wrist_margin)
-    last_signs = None
     before = previous
     for v in range(len(via)):
         if v > 0 and np.array_equal(poses[v], poses[v - 1]):
@@ -224,30 +236,47 @@ def solve_via_points(robot, via: ViaPoints, seed: np.ndarray, *,
         try:
             q = robot.ikine(poses[v], seed_v)
         except IKError as exc:
+            # a singularity or branch jump before this via point is the better explanation
+            _check_conditioning(robot, via, out[:v], wrist_margin, arm_margin, prefix)
             raise PlanningError(f"{prefix}{via.label(v)}: no IK solution: {exc}") from None
         if v > 0:  # no 2 pi detours: each joint stays within pi of its previous value
             q = previous + np.remainder(q - previous + math.pi, 2.0 * math.pi) - math.pi
-        sin_q5 = math.sin(q[4] + wrist_offset)
-        if abs(sin_q5) < min_sin:
-            raise PlanningError(
-                f"{prefix}{via.label(v)}: singular: q5 = {math.degrees(q[4]):.4g} deg is within "
-                f"{math.degrees(wrist_margin):.4g} deg of the wrist singularity "
-                f"(sin q5 = 0, q4 and q6 align)")
-        jac = arm_jacobian(robot, q)
-        sigma_min = float(np.linalg.svd(jac, compute_uv=False)[-1])
-        if sigma_min < arm_margin:
-            raise PlanningError(
-                f"{prefix}{via.label(v)}: singular: the wrist-centre Jacobian's smallest "
-                f"singular value is {sigma_min:.4g} m/rad, below {arm_margin:.4g} m/rad "
-                f"(shoulder or elbow singularity)")
-        signs = (np.sign(np.linalg.det(jac)), np.sign(sin_q5))
-        if last_signs is not None and signs != last_signs:
-            part = "arm (shoulder/elbow)" if signs[0] != last_signs[0] else "wrist (sign of q5)"
-            raise PlanningError(
-                f"{prefix}{via.label(v)}: branch jump: the {part} solution changed from the "
-                f"previous via point (q {np.round(np.degrees(previous), 3).tolist()} deg -> "
-                f"{np.round(np.degrees(q), 3).tolist()} deg)")
-        last_signs = signs
         out[v] = q
         before, previous = previous, q
+    _check_conditioning(robot, via, out, wrist_margin, arm_margin, prefix)
     return out
+
+
+def _check_conditioning(robot, via: ViaPoints, joints: np.ndarray, wrist_margin: float,
+                        arm_margin: float, prefix: str) -> None:
+    """PlanningError at the first via point that is singular or on another branch."""
+    if len(joints) == 0:
+        return
+    sin_q5 = np.sin(joints[:, 4] + robot.dh[4, 3])
+    jac = arm_jacobians(robot, joints)
+    sigma_min = np.linalg.svd(jac, compute_uv=False)[:, -1]
+    signs = np.column_stack([np.sign(np.linalg.det(jac)), np.sign(sin_q5)])
+    wrist_bad = np.abs(sin_q5) < math.sin(wrist_margin)
+    arm_bad = sigma_min < arm_margin
+    jump = np.zeros((len(joints), 2), dtype=bool)
+    jump[1:] = signs[1:] != signs[:-1]
+    bad = wrist_bad | arm_bad | jump.any(axis=1)
+    if not bad.any():
+        return
+    v = int(np.argmax(bad))
+    where = f"{prefix}{via.label(v)}"
+    if wrist_bad[v]:
+        raise PlanningError(
+            f"{where}: singular: q5 = {math.degrees(joints[v, 4]):.4g} deg is within "
+            f"{math.degrees(wrist_margin):.4g} deg of the wrist singularity "
+            f"(sin q5 = 0, q4 and q6 align)")
+    if arm_bad[v]:
+        raise PlanningError(
+            f"{where}: singular: the wrist-centre Jacobian's smallest singular value is "
+            f"{sigma_min[v]:.4g} m/rad, below {arm_margin:.4g} m/rad (shoulder or elbow "
+            f"singularity)")
+    part = "arm (shoulder/elbow)" if jump[v, 0] else "wrist (sign of q5)"
+    raise PlanningError(
+        f"{where}: branch jump: the {part} solution changed from the previous via point "
+        f"(q {np.round(np.degrees(joints[v - 1]), 3).tolist()} deg -> "
+        f"{np.round(np.degrees(joints[v]), 3).tolist()} deg)")

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from arm_model import Robot, config_file
 from arm_planner import (CartesianPath, LimitError, PlanningError, load_scenario, plan,
                          plan_from_state, solve_via_points)
+from arm_planner.cartesian import arm_jacobians
 from arm_planner.errors import PathError
 
 
@@ -193,3 +194,15 @@ def test_round_trip_on_random_well_conditioned_segments(start, step):
     assert np.abs(joints[0] - q_a).max() < 1e-9 and np.abs(joints[-1] - q_b).max() < 1e-9
     for q, target in zip(joints, via.poses()):
         assert np.abs(robot.fkine(q) - target).max() < 1e-9
+
+
+def test_arm_jacobians_are_the_wrist_centre_derivatives(robot, rng):
+    q = rng.uniform(-2.0, 2.0, size=(20, 6))
+    step = 1e-6
+
+    def centre(x):  # DH frame 4's origin: the wrist centre
+        return robot.frames(x)[4, :3, 3]
+
+    expected = np.array([[(centre(x + step * e) - centre(x - step * e)) / (2 * step)
+                          for e in np.eye(6)[:3]] for x in q]).transpose(0, 2, 1)
+    assert np.abs(arm_jacobians(robot, q) - expected).max() < 1e-8
