@@ -36,6 +36,8 @@ _DRAIN_MAX_S = 1.0
 
 def parse_topics(entries: list[str]) -> dict[str, tuple[str, str]]:
     """``topics`` parameter -> {name: (type, QoS kind)}; raises BagError naming a bad entry."""
+    if not entries:
+        raise BagError("parameter topics: expected at least one topic")
     topics = {}
     for entry in entries:
         name, _, msgtype = entry.partition(":")
@@ -72,6 +74,7 @@ def _qos(kind: str):
 
 def _make_node(context=None):
     from rclpy.node import Node
+    from rclpy.validate_full_topic_name import validate_full_topic_name
 
     class Recorder(Node):
         """Subscribes raw to each topic and appends every message to the bag."""
@@ -87,6 +90,8 @@ def _make_node(context=None):
             if not output:
                 output = f"bag-{datetime.now():%Y%m%d-%H%M%S}"
             topics = parse_topics(list(entries))
+            for name in topics:
+                validate_full_topic_name(name)  # before the bag exists, not after
             classes = {name: _message_class(msgtype) for name, (msgtype, _) in topics.items()}
             self.bag = BagWriter(output, topics)
             for name, (_, kind) in topics.items():
@@ -135,9 +140,11 @@ def main(args=None) -> int:
     stopping = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda number, _frame: stopping.append(number))
+    from rclpy.exceptions import NameValidationException, ParameterException
     try:
         node = _make_node()
-    except BagError as exc:
+    except (BagError, ParameterException, NameValidationException) as exc:
+        # a user's mistake (a parameter of the wrong type, a bad topic name, an existing output)
         print(f"[{NODE_NAME}] error: {exc}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 1

@@ -249,6 +249,8 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
     ({"topics": '["/x:std_msgs/msg/Nope"]'}, "message type std_msgs/msg/Nope"),
     ({"topics": "[/joint_states"}, "cannot start ROS"),
     ({"flush_period": 0.0}, "parameter flush_period: expected a positive number"),
+    ({"flush_period": "soon"}, "flush_period"),  # wrong type: rclpy's own message, one line
+    ({"topics": '["/a b:std_msgs/msg/String"]'}, "Invalid topic name"),
 ])
 def test_bad_parameters_are_one_clear_line(launch, tmp_path, parameters, message):
     recorder = launch("recorder", parameters={"output": str(tmp_path / "bag"), **parameters})
