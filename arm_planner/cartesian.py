@@ -153,6 +153,7 @@ class ViaPoints:
 
 
 def describe_pose(position, rotation: Rotation) -> str:
+    """A pose for a message: position (3,) m and orientation as the paper's ZYZ angles in deg."""
     zyz = np.degrees(_zyz(rotation.as_matrix()))
     return (f"position {np.round(position, 6).tolist()} m, "
             f"zyz {np.round(zyz, 4).tolist()} deg")
@@ -172,6 +173,7 @@ def _zyz(matrix: np.ndarray) -> np.ndarray:
 
 
 def _matrix(position, rotation_matrix) -> np.ndarray:
+    """4x4 homogeneous transform of a (3,) m position and a 3x3 rotation."""
     pose = np.eye(4)
     pose[:3, :3] = rotation_matrix
     pose[:3, 3] = position

@@ -90,6 +90,7 @@ class StartupError(ValueError):
 
 
 def stamp_seconds(stamp) -> float:
+    """A builtin_interfaces Time (or a header stamp) in s."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
@@ -100,6 +101,7 @@ def time_msg(seconds: float) -> Time:
 
 
 def duration_msg(seconds: float) -> Duration:
+    """builtin_interfaces/Duration of ``seconds`` >= 0, rounded to the nanosecond."""
     total = int(round(seconds * 1e9))
     return Duration(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)
 
@@ -168,6 +170,12 @@ def _config_path(text: str) -> Path:
 
 
 class PlannerNode(Node):
+    """The ``arm_planner`` node (see the module docstring for parameters and topics).
+
+    Raises StartupError from the constructor when a parameter, the robot description or
+    the scenario is invalid or the scenario cannot be planned.
+    """
+
     def __init__(self):
         super().__init__(NODE_NAME)
         for name, default, description in PARAMETERS:
@@ -228,6 +236,7 @@ class PlannerNode(Node):
             raise StartupError(str(exc)) from None
 
     def _plan_scenario(self):
+        """Plan the scenario and publish it with time zero at sim time start_delay."""
         try:
             result = make_plan(self.scenario, self.robot, self.spline, self.points_per_segment)
         except PlanningError as exc:
@@ -242,6 +251,7 @@ class PlannerNode(Node):
 
     # -- run time -----------------------------------------------------------
     def _on_path(self, msg: PathMsg):
+        """A replan request: validate it now, plan it when the next /joint_states arrives."""
         try:
             path = cartesian_path_from_msg(msg)
         except PathError as exc:
@@ -257,6 +267,7 @@ class PlannerNode(Node):
             self.state_timer = self.create_timer(self.state_timeout, self._on_state_timeout)
 
     def _on_state(self, msg: JointState):
+        """The state a waiting replan starts from: plan, publish (or reject), stop listening."""
         path, self.pending = self.pending, None
         self._stop_waiting()
         if path is None:
@@ -313,6 +324,7 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
+    """Console script ``planner``: 0 after SIGINT/SIGTERM, 1 on a start-up error."""
     rclpy.init(args=args)  # installs SIGINT and SIGTERM handlers that end spin()
     node = None
     code = 0

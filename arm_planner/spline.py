@@ -16,6 +16,7 @@ SPLINE_TYPES = ("clamped", "natural")
 
 
 def check_spline_type(kind: str) -> str:
+    """``kind`` if it is one of SPLINE_TYPES, else PathError naming the choices."""
     if kind not in SPLINE_TYPES:
         raise PathError(f"spline: expected one of {list(SPLINE_TYPES)}, got {kind!r}")
     return kind
