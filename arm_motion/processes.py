@@ -4,12 +4,15 @@ Used by the orchestrator and by the tests that start real nodes.
 """
 from __future__ import annotations
 
+import fcntl
+import json
 import os
 import random
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -23,9 +26,29 @@ EXECUTABLES = {
 }
 
 
+_RESERVED: dict[int, object] = {}  # domain id -> open lock file, held for the process lifetime
+
+
 def fresh_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 1..100 unlikely to be used by another run on this machine."""
-    return random.SystemRandom().randint(1, 100)
+    """A ROS_DOMAIN_ID in 1..100 that no other run on this machine holds.
+
+    Each id is reserved by an exclusive lock on /tmp/arm_motion_domain_<id>.lock, held until
+    this process exits, so concurrent test runs and orchestrators never share a domain.
+    """
+    ids = list(range(1, 101))
+    random.SystemRandom().shuffle(ids)
+    for domain in ids:
+        if domain in _RESERVED:
+            continue
+        handle = open(Path(tempfile.gettempdir()) / f"arm_motion_domain_{domain}.lock", "a")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _RESERVED[domain] = handle
+        return domain
+    raise RuntimeError("no free ROS_DOMAIN_ID in 1..100: 100 runs hold one each")
 
 
 def ros_environment(domain_id: int | None = None, base: dict | None = None) -> dict:
@@ -63,7 +86,9 @@ def _parameter_text(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_parameter_text(v) for v in value) + "]"
+        # strings quoted: ':' or ',' inside an item would break the YAML list otherwise
+        return "[" + ",".join(json.dumps(v) if isinstance(v, str) else _parameter_text(v)
+                              for v in value) + "]"
     if isinstance(value, float):
         return repr(value)
     return str(value)
