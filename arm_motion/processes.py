@@ -51,6 +51,13 @@ def fresh_domain_id() -> int:
     raise RuntimeError("no free ROS_DOMAIN_ID in 1..100: 100 runs hold one each")
 
 
+def release_domain_id(domain: int) -> None:
+    """Give back a domain id reserved by ``fresh_domain_id`` (its processes have ended)."""
+    handle = _RESERVED.pop(domain, None)
+    if handle is not None:
+        handle.close()
+
+
 def ros_environment(domain_id: int | None = None, base: dict | None = None) -> dict:
     """Environment for a node: discovery on localhost only, the given domain, unbuffered output."""
     env = dict(os.environ if base is None else base)

@@ -28,8 +28,10 @@ def rng():
 @pytest.fixture
 def ros_domain():
     """A fresh ROS_DOMAIN_ID for one test, with discovery on localhost only."""
-    from arm_motion.processes import fresh_domain_id
-    return fresh_domain_id()
+    from arm_motion.processes import fresh_domain_id, release_domain_id
+    domain = fresh_domain_id()
+    yield domain
+    release_domain_id(domain)
 
 
 @pytest.fixture
