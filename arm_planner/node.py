@@ -66,6 +66,8 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 # Best effort matches a reliable or a best-effort /joint_states publisher; only the latest counts.
 STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 REQUEST_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Above this joint speed the arm is not at rest when a replan (which starts at rest) begins.
+MOVING_RAD_S = 0.05
 # A quaternion from a message is normalised if its norm is this close to 1, else rejected.
 QUATERNION_NORM_TOLERANCE = 1e-3
 
@@ -283,6 +285,11 @@ class PlannerNode(Node):
             return
         stamp = now + self.replan_lead
         self._publish(trajectory, stamp)
+        speed = np.abs(np.asarray(msg.velocity, dtype=float)) if len(msg.velocity) else None
+        if speed is not None and np.all(np.isfinite(speed)) and speed.max() > MOVING_RAD_S:
+            self.get_logger().warning(
+                f"the arm moves at up to {speed.max():.3g} rad/s: the replan starts at rest "
+                f"from the measured position, so the reference steps in velocity")
         scaled = f", slowed {factor:.4g}x to fit the limits" if factor > 1.0 else ""
         self.get_logger().info(f"replanned {len(path)} poses: {len(trajectory.times)} points, "
                                f"{trajectory.duration:.6g} s, stamp {stamp:.9g} s{scaled}")

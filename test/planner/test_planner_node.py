@@ -106,11 +106,12 @@ def test_late_subscriber_receives_the_planned_scenario(launch, probe, robot):
     assert planner.poll() is None
 
 
-def joint_state(names, positions, stamp):
+def joint_state(names, positions, stamp, velocities=()):
     msg = JointState()
     msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int(round(stamp % 1 * 1e9))
     msg.name = list(names)
     msg.position = [float(x) for x in positions]
+    msg.velocity = [float(x) for x in velocities]
     return msg
 
 
@@ -173,7 +174,7 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
     probe.spin_until(lambda: False, 0.3)  # anything published for a bad path would arrive now
     assert len(probe.trajectories) == 1 and planner.poll() is None
 
-    state[0] = joint_state(reversed(robot.joint_names), q_now[::-1], 3.5)
+    state[0] = joint_state(reversed(robot.joint_names), q_now[::-1], 3.5, [0.0] * 5 + [0.2])
     path_pub.publish(cartesian_path(good))
     assert probe.spin_until(lambda: len(probe.trajectories) == 2, MESSAGE_TIMEOUT), \
         planner.log_tail()
@@ -186,6 +187,8 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
     end = robot.fkine(positions[-1])
     assert np.abs(end[:3, 3] - [0.5, 0.1, -0.3]).max() < 1e-9
     assert np.abs(end[:3, :3] - np.diag([1.0, -1.0, -1.0])).max() < 1e-9
+    assert planner.wait_for_log("the arm moves at up to 0.2 rad/s: the replan starts at rest",
+                                MESSAGE_TIMEOUT), planner.log_tail()
     assert probe.spin_until(lambda: len(probe.paths) == 2, MESSAGE_TIMEOUT)
     assert len(probe.paths[1].poses) == len(times)
     assert planner.poll() is None
