@@ -8,6 +8,7 @@ import yaml
 from arm_model import config_dir
 from arm_planner import (PlanningError, ScenarioError, load_scenario, make_plan, plan,
                          resolve)
+from arm_planner.cartesian import arm_jacobians
 
 
 def test_step_scenario_is_a_pure_step_from_home(robot):
@@ -22,6 +23,16 @@ def test_step_scenario_is_a_pure_step_from_home(robot):
     q, qd, qdd = trajectory.sample(0.0)  # the target from t = 0: a step, no ramp
     assert np.array_equal(q, scenario.target) and not qd.any() and not qdd.any()
     assert scenario.duration > 0.0
+
+
+def test_step_target_is_inside_limits_and_well_conditioned(robot):
+    target = load_scenario("step", robot).target
+    for value, (lower, upper) in zip(target, robot.position_limits):
+        assert lower + 1.0 < value < upper - 1.0  # a radian or more from every limit
+    assert abs(math.sin(target[4])) >= math.sin(math.radians(45.0)) - 1e-12  # wrist
+    arm = np.linalg.svd(arm_jacobians(robot, target[None, :])[0], compute_uv=False)
+    assert arm[-1] > 0.08  # m/rad: no shoulder or elbow singularity
+    assert np.linalg.svd(robot.jacobian(target), compute_uv=False)[-1] > 0.07
 
 
 def test_pick_place_starts_on_its_path_and_fits_within_duration(robot):
