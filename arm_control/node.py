@@ -78,6 +78,10 @@ class ControllerNode:
         self.log = self.node.get_logger()
         self._read_parameters()
         n = self.core.n
+        # load the compiled dynamics before the topics exist, not inside the first answer
+        zero = np.zeros(n)
+        self.core.robot.inverse_dynamics(zero, zero, zero, np.zeros(6))
+        self.core.robot.gravity(zero)
         self.q = np.zeros(n)
         self.qd = np.zeros(n)
         self.measured = False
@@ -100,10 +104,6 @@ class ControllerNode:
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.last_stamp = None  # (sec, nanosec) of the last state answered
-        # load the compiled dynamics now, not inside the first answer
-        zero = np.zeros(n)
-        self.core.robot.inverse_dynamics(zero, zero, zero, np.zeros(6))
-        self.core.robot.gravity(zero)
 
     # -- parameters -----------------------------------------------------------
     def _read_parameters(self):

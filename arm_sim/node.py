@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -235,6 +236,8 @@ class Simulator:
 
     def _finished(self) -> bool:
         if self.steps is not None and self.plant.k >= self.steps:
+            # let the last state reach its readers (a recorder) before the writer goes away
+            self.js_pub.wait_for_all_acked(Duration(seconds=1.0))
             self.log.info(f"duration reached: {self.duration:g} s of sim time in "
                           f"{time.perf_counter() - self.wall_start:.3f} s wall time "
                           f"({self.plant.k} steps)")
@@ -303,9 +306,23 @@ class Simulator:
         period = self.plant.dt
         tau = np.zeros(self.plant.robot.n)
         stale_logged = False
+        # the wall clock starts once the controller has answered state 0 (or startup_timeout
+        # passed): a controller still loading must not find the arm already fallen
+        self._publish_state(tau)
+        if self._await_answer(self.startup_timeout):
+            self.command[:] = self.received
+        elif self.stop:
+            return 0
+        else:
+            self.log.warning(f"no answer to the first state within startup_timeout = "
+                             f"{self.startup_timeout:g} s; starting the clock anyway")
+        self.latencies.clear()
         tick = time.perf_counter()
+        first = True
         while not self.stop:
-            self._publish_state(tau)
+            if not first:
+                self._publish_state(tau)
+            first = False
             if self._finished():
                 return 0
             tick += period

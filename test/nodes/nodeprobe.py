@@ -7,7 +7,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -25,7 +25,9 @@ NAMES = [f"joint{i}" for i in range(1, 7)]
 class Probe:
     def __init__(self, context):
         self.node = rclpy.create_node("probe", context=context)
-        self.executor = SingleThreadedExecutor(context=context)
+        # the events executor keeps up with a 1-2 kHz lockstep loop; the single-threaded
+        # one drops most of its states on a busy machine
+        self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.records: dict[str, list] = {}
         self.publishers = {}

@@ -31,6 +31,17 @@ def _final(probe, states, duration):
     return next(m for m in states if stamp_ns(m) == final_ns)
 
 
+def _start_loop(launch, probe, sim_parameters, ctl_parameters, params_file=None):
+    """Simulator first; the controller once the probe sees the simulator, so the probe is
+    matched before the first state (lockstep starts when a controller is matched)."""
+    simulator = launch("simulator", parameters=sim_parameters, params_file=params_file)
+    assert probe.spin_until(lambda: probe.node.count_publishers("/joint_states") > 0,
+                            START_TIMEOUT), simulator.log_tail()
+    probe.spin_for(0.3)  # discovery is two-way: let the simulator see the probe too
+    controller = launch("controller", parameters=ctl_parameters, params_file=params_file)
+    return simulator, controller
+
+
 def _by_step(messages, rate_hz=1000.0):
     return {int(round(stamp_ns(m) * rate_hz / 1e9)): m for m in messages}
 
@@ -44,10 +55,10 @@ def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_p
     errors = probe.record("/arm_controller/controller_state/error", JointState)
     probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
         probe.trajectory(times, positions))
-    controller = launch("controller", parameters={"wait_for_trajectory": True})
     stats = tmp_path / "stats.json"
-    simulator = launch("simulator", parameters={"duration": duration, "initial_positions": Q0,
-                                                "stats_file": str(stats)})
+    simulator, controller = _start_loop(
+        launch, probe, {"duration": duration, "initial_positions": Q0, "stats_file": str(stats)},
+        {"wait_for_trajectory": True})
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
     assert "duration reached" in log_text(simulator)
@@ -58,7 +69,7 @@ def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_p
     received = _by_step(states)
     steps = int(duration * 1000)
     assert steps in received, "the final state (t = duration) was not received"
-    assert len(received) > 0.5 * steps, f"only {len(received)} of {steps + 1} states received"
+    assert len(received) > 0.9 * steps, f"only {len(received)} of {steps + 1} states received"
     for k, msg in received.items():
         q = truth.q_final if k == steps else truth.q[k]
         qd = truth.qd_final if k == steps else truth.qd[k]
@@ -130,17 +141,16 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
 def test_realtime_loop_holds_the_arm_and_reports_latency(launch, probe, tmp_path):
     states = probe.record("/joint_states", JointState)
     stats = tmp_path / "stats.json"
-    controller = launch("controller", parameters={"loop_mode": "realtime"})
-    simulator = launch("simulator", parameters={"mode": "realtime", "duration": 2.0,
-                                                "initial_positions": Q0,
-                                                "stats_file": str(stats)})
+    simulator, controller = _start_loop(
+        launch, probe, {"mode": "realtime", "duration": 2.0, "initial_positions": Q0,
+                        "stats_file": str(stats)}, {"loop_mode": "realtime"})
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
     report = json.loads(stats.read_text())
     assert report["mode"] == "realtime" and report["steps"] == 2000
     # most states are answered within the period even on a loaded machine
     assert report["answers"] > 1000 and report["latency_p50_us"] < 1000.0
-    assert report["late"] + report["answers"] >= 2000
+    assert report["late"] + report["answers"] >= 1999  # state 0 is answered before the clock
     # CTC holds the first measured position: a one-period delay costs a little accuracy only
     final = _final(probe, states, 2.0)
     np.testing.assert_allclose(final.position, Q0, atol=1e-3)
@@ -161,14 +171,13 @@ def test_gains_file_disturbance_and_wrench_over_dds_equal_inprocess(launch, prob
     probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
         probe.trajectory([0.0], [TARGET]))
     gains = config_file("gains.yaml")
-    controller = launch("controller", params_file=gains,
-                        parameters={"wait_for_trajectory": True, "wrench": wrench,
-                                    "wrench_start": 0.2, "wrench_stop": 0.7})
-    simulator = launch("simulator", params_file=gains,
-                       parameters={"duration": duration, "initial_positions": Q0,
-                                   "disturbance_type": "noise", "disturbance_seed": 42,
-                                   "disturbance_magnitude": magnitude, "wrench": wrench,
-                                   "wrench_start": 0.2, "wrench_stop": 0.7})
+    simulator, controller = _start_loop(
+        launch, probe, {"duration": duration, "initial_positions": Q0,
+                        "disturbance_type": "noise", "disturbance_seed": 42,
+                        "disturbance_magnitude": magnitude, "wrench": wrench,
+                        "wrench_start": 0.2, "wrench_stop": 0.7},
+        {"wait_for_trajectory": True, "wrench": wrench, "wrench_start": 0.2,
+         "wrench_stop": 0.7}, params_file=gains)
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
     truth = run_closed_loop(robot, trajectory=Reference(NAMES, [0.0], [TARGET]),
