@@ -60,9 +60,9 @@ def trajectory_from_msg(msg) -> tuple[JointTrajectory, float]:
             continue
         for i, length in enumerate(lengths):
             if length != n:
+                extra = "" if field == "positions" else ", or none in every point"
                 raise TrajectoryError(f"points[{i}].{field}: expected {n} values (one per joint "
-                                      f"name{'' if field == 'positions' else ', or none in every point'}),"
-                                      f" got {length}")
+                                      f"name{extra}), got {length}")
         arrays[field] = np.array([getattr(p, field) for p in points], dtype=float)
     trajectory = JointTrajectory(names, times, arrays["positions"], arrays["velocities"],
                                  arrays["accelerations"])
@@ -184,7 +184,8 @@ class ControllerNode:
         bad = sampled_pd_bounds(self.core.robot, np.zeros(self.core.n), kv, self.rate_hz,
                                 self.loop_mode)
         for i, ratio, bound in bad:
-            text = (f"kv[{i}]: {self.core.joint_names[i]} has Kv T / B_ii = {ratio:.3g} >= {bound:g} "
+            text = (f"kv[{i}]: {self.core.joint_names[i]} has Kv T / B_ii = {ratio:.3g} "
+                    f">= {bound:g} "
                     f"at {self.rate_hz:g} Hz {self.loop_mode}: sampled PD+G will diverge on this "
                     f"joint (lower kv, raise the rate, or use ctc)")
             if self.on_bound == "refuse":

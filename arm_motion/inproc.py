@@ -20,7 +20,8 @@ from arm_sim.plant import Plant, PlantDivergence, seconds, step_time_ns
 
 @dataclass
 class LoopResult:
-    """Arrays per step k = 0..K-1 (K steps run): state and reference at t_k, torques over [t_k, t_k+1).
+    """Arrays per step k = 0..K-1 (K steps run): state and reference at t_k, torques over
+    [t_k, t_k+1).
 
     t (K,) s; q (K, n) rad; qd (K, n) rad/s; tau_applied (K, n) N m (sat(command) +
     disturbance, what the plant integrated); tau_command (K, n) N m (the controller's

@@ -1,4 +1,4 @@
-"""What the suite's nodes share: typed parameter declaration, clean signal handling, start-up errors.
+"""What the suite's nodes share: typed parameters, clean signal handling, start-up errors.
 
 Only the node modules import this (it imports rclpy).
 """

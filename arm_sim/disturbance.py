@@ -15,7 +15,7 @@ DISTURBANCE_KINDS = ("none", "step", "sine", "noise")
 
 
 class InputError(ValueError):
-    """A disturbance or wrench setting is invalid; the message names the field and the expectation."""
+    """A disturbance or wrench setting is invalid; the message names the field and expectation."""
 
 
 def _vector(value, name: str, length: int) -> np.ndarray:

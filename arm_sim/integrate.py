@@ -65,7 +65,8 @@ def _rk4(params, q, qd, tau, wrench, dt, substeps):
     return q, qd
 
 
-def rk4_step_reference(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None,
+def rk4_step_reference(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                       wrench: np.ndarray | None,
              dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """``rk4_step`` in plain numpy through ``robot.forward_dynamics`` (readable reference)."""
     fd = robot.forward_dynamics
@@ -109,7 +110,8 @@ def rk4_step_feedback(robot, q: np.ndarray, qd: np.ndarray, torque, wrench: np.n
 
 
 def dop853_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None,
-                dt: float, rtol: float = 1e-12, atol: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
+                dt: float, rtol: float = 1e-12,
+                atol: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
     """Advance (q, qd) by dt s with scipy's DOP853 (adaptive, 8th order) at tight tolerances."""
     n = len(q)
 

@@ -33,7 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from arm_motion.nodeutil import ReasonLog, StartupError, declare, float_list, init, load_robot
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
 from arm_sim.integrate import INTEGRATORS
-from arm_sim.plant import Plant, PlantDivergence, step_time_ns
+from arm_sim.plant import Plant, PlantDivergence
 
 MODES = ("lockstep", "realtime")
 TIMEOUT_POLICIES = ("hold", "zero")

@@ -77,7 +77,8 @@ class Plant:
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps: expected an integer >= 1, got {substeps!r}")
         if not (math.isfinite(velocity_factor) and velocity_factor > 1.0):
-            raise ValueError(f"velocity_factor: expected a finite factor > 1, got {velocity_factor!r}")
+            raise ValueError(f"velocity_factor: expected a finite factor > 1, "
+                             f"got {velocity_factor!r}")
         self.robot = robot
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
@@ -129,8 +130,9 @@ class Plant:
     def step(self, command: np.ndarray) -> np.ndarray:
         """Apply ``command`` (n,) N m over one period from the current state; returns tau_k.
 
-        Raises ValueError for a non-finite command (nothing happens), PlantDivergence (state left unchanged) when the new state is non-finite or a
-        velocity far exceeds its limit.
+        Raises ValueError for a non-finite command (nothing happens), PlantDivergence
+        (state left unchanged) when the new state is non-finite or a velocity far exceeds
+        its limit.
         """
         finite = np.isfinite(command)
         if not finite.all():

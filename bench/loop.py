@@ -81,6 +81,8 @@ def lockstep_dds(tmp: Path, seconds: float) -> None:
                    {"publish_state": True}, 120.0 + 2 * seconds)
     rate = report["steps"] / report["wall_s"]
     line("lockstep over DDS, CTC + RK4, steps/s", rate, "steps/s", 2000.0, "higher")
+    if BASELINE:
+        print(f"{'  lockstep / baseline ping-pong':<48} {rate / BASELINE['rate']:>12.2f}")
     line(f"  wall time of a {seconds:g} s scenario at 1 kHz", report["wall_s"], "s",
          seconds / 2.0, "lower")
     report = _pair(tmp, {"duration": seconds, "mode": "lockstep"},
@@ -105,16 +107,90 @@ def realtime_dds(tmp: Path, seconds: float) -> None:
             line(f"  state publish -> command receipt {key}", value, "us", target, "lower")
 
 
+def _pong(seconds: float) -> int:
+    """Child process of the baseline: answer every JointState on /bench_ping at once."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("bench_pong", context=context)
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(Float64MultiArray, "/bench_pong", qos)
+    reply = Float64MultiArray(data=[0.0] * 6)
+    node.create_subscription(JointState, "/bench_ping", lambda _m: pub.publish(reply), qos)
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    context.try_shutdown()
+    return 0
+
+
+def ping_pong(tmp: Path, rounds: int = 3000) -> None:
+    """The transport's own limit on this machine: a trivial JointState / Float64MultiArray
+    ping-pong between two rclpy processes, the lockstep loop minus all its work."""
+    import os
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    domain = fresh_domain_id()
+    env = ros_environment(domain)
+    child = NodeProcess("pong", [sys.executable, os.path.abspath(__file__), "--pong", "60"],
+                        env, tmp)
+    os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node("bench_ping", context=context)
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        pub = node.create_publisher(JointState, "/bench_ping", qos)
+        got = [0]
+        sub = node.create_subscription(Float64MultiArray, "/bench_pong",
+                                       lambda _m: got.__setitem__(0, got[0] + 1), qos)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 60.0
+        while (pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0) and \
+                time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        msg = JointState(name=[f"joint{i}" for i in range(1, 7)], position=[0.0] * 6,
+                         velocity=[0.0] * 6, effort=[0.0] * 6)
+        start = time.perf_counter()
+        for k in range(rounds):
+            pub.publish(msg)
+            while got[0] <= k:
+                executor.spin_once(timeout_sec=0.5)
+        rate = rounds / (time.perf_counter() - start)
+        print(f"{'baseline: trivial DDS ping-pong, round trips/s':<48} {rate:>12,.1f} Hz")
+        BASELINE["rate"] = rate
+    finally:
+        context.try_shutdown()
+        child.stop()
+
+
+BASELINE = {}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lockstep-seconds", type=float, default=10.0)
     parser.add_argument("--realtime-seconds", type=float, default=30.0)
     parser.add_argument("--inprocess-seconds", type=float, default=10.0)
+    parser.add_argument("--pong", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.pong:
+        return _pong(args.pong)
     robot = Robot.default()
     in_process(robot, args.inprocess_seconds)
     controller_compute(robot)
     with tempfile.TemporaryDirectory() as tmp:
+        ping_pong(Path(tmp))
         lockstep_dds(Path(tmp), args.lockstep_seconds)
         realtime_dds(Path(tmp), args.realtime_seconds)
     return 0

@@ -1,4 +1,4 @@
-"""The control laws against the model's quantities computed separately, and the checks around them."""
+"""The control laws against the model's quantities computed separately, and the checks around."""
 import numpy as np
 import pytest
 

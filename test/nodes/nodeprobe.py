@@ -2,7 +2,6 @@
 their outputs (every message kept)."""
 import time
 
-import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")

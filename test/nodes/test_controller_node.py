@@ -3,7 +3,6 @@ gains through the parameter service, start-up errors, clean exit on signals."""
 import signal
 
 import numpy as np
-import pytest
 
 from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
                        JointTrajectory, assert_clean_exit, log_text)
@@ -167,7 +166,8 @@ def test_startup_errors_name_the_parameter(launch, tmp_path):
         ("controller", {"robot_description_file": "missing.yaml"},
          "robot_description_file: expected an existing file"),
         ("controller", {"control_law": "pdg", "rate_hz": 500.0, "loop_mode": "realtime",
-                        "on_sampling_bound": "refuse"}, "kv[3]: joint4 has Kv T / B_ii = 1.19 >= 1 at 500 Hz realtime"),
+                        "on_sampling_bound": "refuse"},
+         "kv[3]: joint4 has Kv T / B_ii = 1.19 >= 1 at 500 Hz realtime"),
         ("simulator", {"mode": "fast"}, "mode: expected one of ['lockstep', 'realtime']"),
         ("simulator", {"initial_positions": [0.0] * 5}, "initial_positions: expected 6 values"),
         ("simulator", {"disturbance_type": "ramp"}, "disturbance_type: expected one of"),

@@ -7,7 +7,6 @@ import json
 import signal
 
 import numpy as np
-import pytest
 
 from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, JointState, JointTrajectory,
                        assert_clean_exit, log_text, stamp_ns)

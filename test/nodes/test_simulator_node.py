@@ -54,3 +54,53 @@ def test_bad_commands_are_rejected_and_states_stay_finite(launch, probe, tmp_pat
     assert len(clock_ns) > 100 and clock_ns[-1] <= 1_500_000_000
     assert all(t % 5_000_000 == 0 for t in clock_ns)
     assert set(clock_ns) & {stamp_ns(m) for m in states}
+
+
+def test_lockstep_timeout_policy(launch, probe):
+    # nobody answers: the simulator logs once and applies the policy, or stops if told to
+    probe.record("/joint_states", JointState)
+    common = {"rate_hz": 100.0, "duration": 0.3, "startup_timeout": 0.5, "command_timeout": 0.02}
+    goes_on = launch("simulator", name="goes_on", parameters={**common,
+                                                              "on_command_timeout": "zero"})
+    stops = launch("simulator", name="stops", parameters={**common,
+                                                          "stop_on_command_timeout": True})
+    probe.spin_until(lambda: goes_on.poll() is not None and stops.poll() is not None,
+                     START_TIMEOUT + 10.0)
+    assert_clean_exit(goes_on)
+    log = log_text(goes_on)
+    assert log.count("no command within") == 1, log
+    assert "on_command_timeout = zero" in log and "duration reached" in log
+    assert stops.wait(1.0) == 2
+    assert "stopping: stop_on_command_timeout is set" in log_text(stops)
+    assert "Traceback" not in log_text(stops)
+
+
+def test_divergence_stops_the_plant_naming_joint_and_time(launch, probe):
+    # the probe answers every state with a torque no joint can take
+    probe.record("/joint_states", JointState)
+    commands = probe.publisher(COMMANDS, Float64MultiArray)
+    huge = probe.command([0.0, 0.0, 0.0, 0.0, 0.0, 1.0e4])
+    probe.node.create_subscription(JointState, "/joint_states",
+                                   lambda _msg: commands.publish(huge),
+                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    exits = launch("simulator", name="exits", parameters={"rate_hz": 100.0, "duration": 1.0})
+    probe.spin_until(lambda: exits.poll() is not None, START_TIMEOUT)
+    assert exits.wait(1.0) == 1
+    log = log_text(exits)
+    assert "plant diverged at t = 0.010000 s: joint6 velocity" in log, log
+    assert "Traceback" not in log
+    freezes = launch("simulator", name="freezes", parameters={"rate_hz": 100.0, "duration": 1.0,
+                                                              "on_divergence": "freeze"})
+    assert probe.spin_until(lambda: "plant diverged" in log_text(freezes), START_TIMEOUT)
+    probe.spin_for(0.3)
+    assert freezes.poll() is None                 # stays up, publishing nothing more
+    freezes.signal(signal.SIGTERM)
+    assert_clean_exit(freezes)
+
+
+def test_sigint_ends_a_waiting_simulator_cleanly(launch, probe):
+    simulator = launch("simulator", parameters={"duration": 0.0})
+    assert probe.spin_until(lambda: "lockstep at 1000 Hz" in log_text(simulator), START_TIMEOUT)
+    probe.spin_for(0.2)
+    simulator.signal(signal.SIGINT)
+    assert_clean_exit(simulator, timeout=5.0)

@@ -43,7 +43,8 @@ def test_dop853_plant_agrees_with_rk4_plant_over_a_second(robot):
     for integrator in ("rk4", "dop853"):
         plant = Plant(robot, [0.0, 0.4, -0.3, 0.2, 0.5, 0.0], rate_hz=200.0,
                       integrator=integrator, substeps=4,
-                      disturbance=Disturbance("sine", [1.0, 2.0, 1.0, 0.1, 0.1, 0.1], 0.0, 2.0, n=6))
+                      disturbance=Disturbance("sine", [1.0, 2.0, 1.0, 0.1, 0.1, 0.1], 0.0, 2.0,
+                                              n=6))
         for _ in range(200):
             plant.step(robot.gravity(plant.q) * 0.5)
         runs.append(np.concatenate((plant.q, plant.qd)))
