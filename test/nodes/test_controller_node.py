@@ -63,8 +63,10 @@ def _wait_ready(probe, answers, proc):
 
 
 def test_answers_bad_states_and_runtime_gains(launch, probe):
+    # commands in the order of the joints parameter (here reversed); states matched by name
     controller = launch("controller", parameters={"control_law": "pdg", "kp": KP, "kv": KV,
-                                                  "gravity_compensation": False})
+                                                  "gravity_compensation": False,
+                                                  "joints": NAMES[::-1]})
     answers = Answers(probe)
     _wait_ready(probe, answers, controller)
     zero = np.zeros(6)
@@ -72,14 +74,16 @@ def test_answers_bad_states_and_runtime_gains(launch, probe):
     np.testing.assert_allclose(answers.answer(zero, zero), zero, atol=0)
     q = np.array([0.1, -0.2, 0.05, 0.0, 0.3, -0.1])
     qd = np.array([0.0, 0.1, -0.2, 0.5, 0.0, 0.0])
-    expected = -np.array(KP) * q - np.array(KV) * qd       # Kp (0 - q) + Kv (0 - qd)
+    # Kp (0 - q) + Kv (0 - qd) per joint, sent in the reversed joint order
+    expected = (-np.array(KP) * q - np.array(KV) * qd)[::-1]
     np.testing.assert_allclose(answers.answer(q, qd), expected, atol=1e-12)
     from nodeprobe import stamp_ns
     assert probe.spin_until(lambda: answers.errors and stamp_ns(answers.errors[-1]) == answers.t_ns,
                             10.0)
     error = answers.errors[-1]
-    np.testing.assert_allclose(error.position, -q, atol=0)
-    np.testing.assert_allclose(error.velocity, -qd, atol=0)
+    assert list(error.name) == NAMES[::-1]
+    np.testing.assert_allclose(error.position, -q[::-1], atol=0)
+    np.testing.assert_allclose(error.velocity, -qd[::-1], atol=0)
     # joints are matched by name, in any order
     np.testing.assert_allclose(answers.answer(q[::-1], qd[::-1], NAMES[::-1]), expected,
                                atol=1e-12)
@@ -113,8 +117,8 @@ def test_answers_bad_states_and_runtime_gains(launch, probe):
     doubled = [2.0 * x for x in KP]
     result = _set_parameters(probe, [_double_array("kp", doubled)])
     assert result.successful, result.reason
-    np.testing.assert_allclose(answers.answer(q, qd), -np.array(doubled) * q - np.array(KV) * qd,
-                               atol=1e-12)
+    np.testing.assert_allclose(answers.answer(q, qd),
+                               (-np.array(doubled) * q - np.array(KV) * qd)[::-1], atol=1e-12)
     controller.signal(signal.SIGTERM)
     assert_clean_exit(controller)
 

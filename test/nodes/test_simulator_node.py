@@ -104,3 +104,26 @@ def test_sigint_ends_a_waiting_simulator_cleanly(launch, probe):
     probe.spin_for(0.2)
     simulator.signal(signal.SIGINT)
     assert_clean_exit(simulator, timeout=5.0)
+
+
+def test_realtime_stale_command_policy(launch, probe, tmp_path):
+    # one command, then silence: after command_timeout the realtime loop applies "zero"
+    states = probe.record("/joint_states", JointState)
+    commands = probe.publisher(COMMANDS, Float64MultiArray)
+    stats = tmp_path / "stats.json"
+    simulator = launch("simulator", parameters={"mode": "realtime", "rate_hz": 200.0,
+                                                "duration": 1.0, "command_timeout": 0.2,
+                                                "on_command_timeout": "zero",
+                                                "stats_file": str(stats)})
+    assert probe.spin_until(lambda: len(states) > 0, START_TIMEOUT), simulator.log_tail()
+    commands.publish(probe.command([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
+    probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
+    assert_clean_exit(simulator)
+    assert "newest command older than command_timeout = 0.2 s" in log_text(simulator)
+    probe.spin_for(0.2)
+    efforts = [np.array(m.effort) for m in sorted(states, key=stamp_ns)]
+    assert any(np.allclose(e, [1.0, 2.0, 3.0, 0.1, 0.2, 0.3]) for e in efforts)
+    np.testing.assert_array_equal(efforts[-1], np.zeros(6))
+    report = json.loads(stats.read_text())
+    # about 0.8 s of the 1 s run without a fresh command: ~160 of 200 steps stale
+    assert 100 < report["stale"] < 200
