@@ -15,6 +15,7 @@ node exits 0 once sim time reaches ``duration`` (0 = forever), after logging
 """
 from __future__ import annotations
 
+import functools
 import gc
 import json
 import math
@@ -95,58 +96,56 @@ class Simulator:
 
     # -- parameters ---------------------------------------------------------
     def _read_parameters(self):
-        node = self.node
-        p = {}
-        p["robot_description_file"] = declare(node, "robot_description_file", "",
-                                              "plant's robot YAML; '' = config/robot.yaml, "
-                                              "relative to config/")
-        robot = load_robot(p["robot_description_file"])
+        # read once at start: none can change at run time (read-only)
+        decl = functools.partial(declare, self.node, read_only=True)
+        robot = load_robot(decl("robot_description_file", "", "plant's robot YAML; '' = "
+                                "config/robot.yaml, relative to config/"))
         n = robot.n
-        rate = _positive("rate_hz", declare(node, "rate_hz", 1000.0, "control rate, Hz"))
-        self.mode = _choice("mode", declare(node, "mode", "lockstep", "lockstep | realtime"), MODES)
-        q0 = declare(node, "initial_positions", [0.0] * n, "initial joint positions, rad")
-        qd0 = declare(node, "initial_velocities", [], "initial joint velocities, rad/s ([] = 0)")
-        self.duration = _positive("duration", declare(node, "duration", 0.0,
+        rate = _positive("rate_hz", decl("rate_hz", 1000.0, "control rate, Hz"))
+        self.mode = _choice("mode", decl("mode", "lockstep", "lockstep | realtime"), MODES)
+        q0 = decl("initial_positions", [0.0] * n, "initial joint positions, rad")
+        qd0 = decl("initial_velocities", [], "initial joint velocities, rad/s ([] = 0)")
+        self.duration = _positive("duration", decl("duration", 0.0,
                                                       "sim time to run, s (0 = forever)"), True)
-        self.policy = _choice("on_command_timeout", declare(
-            node, "on_command_timeout", "hold", "hold (last torque) | zero"), TIMEOUT_POLICIES)
-        self.command_timeout = _positive("command_timeout", declare(
-            node, "command_timeout", 0.5, "lockstep: wall s to wait for an answer; realtime: "
+        self.policy = _choice("on_command_timeout", decl(
+            "on_command_timeout", "hold", "hold (last torque) | zero"), TIMEOUT_POLICIES)
+        self.command_timeout = _positive("command_timeout", decl(
+            "command_timeout", 0.5, "lockstep: wall s to wait for an answer; realtime: "
             "oldest usable command, s"))
-        self.startup_timeout = _positive("startup_timeout", declare(
-            node, "startup_timeout", 30.0, "lockstep: wall s to wait for the first answer"))
-        self.stop_on_timeout = declare(node, "stop_on_command_timeout", False,
+        self.startup_timeout = _positive("startup_timeout", decl(
+            "startup_timeout", 30.0, "wall s to wait for the answer to the first state"))
+        self.stop_on_timeout = decl("stop_on_command_timeout", False,
                                        "exit (code 2) instead of going on after a timeout")
-        integrator = _choice("integrator", declare(node, "integrator", "rk4", "rk4 | dop853"),
+        integrator = _choice("integrator", decl("integrator", "rk4", "rk4 | dop853"),
                              INTEGRATORS)
-        substeps = declare(node, "substeps", 1, "integrator sub-steps per control period")
+        substeps = decl("substeps", 1, "integrator sub-steps per control period")
         if substeps < 1:
             raise StartupError(f"substeps: expected an integer >= 1, got {substeps}")
-        velocity_factor = declare(node, "divergence_velocity_factor", 10.0,
+        velocity_factor = decl("divergence_velocity_factor", 10.0,
                                   "divergence when |qd| exceeds this x the velocity limit")
         if not (math.isfinite(velocity_factor) and velocity_factor > 1.0):
             raise StartupError(f"divergence_velocity_factor: expected a number > 1, "
                                f"got {velocity_factor!r}")
-        self.on_divergence = _choice("on_divergence", declare(
-            node, "on_divergence", "exit", "exit (code 1) | freeze (stop stepping, stay up)"),
+        self.on_divergence = _choice("on_divergence", decl(
+            "on_divergence", "exit", "exit (code 1) | freeze (stop stepping, stay up)"),
             DIVERGENCE_POLICIES)
-        self.stats_file = declare(node, "stats_file", "", "write run statistics as JSON here "
+        self.stats_file = decl("stats_file", "", "write run statistics as JSON here "
                                   "at exit ('' = no)")
         try:
             disturbance = Disturbance(
-                kind=_choice("disturbance_type", declare(node, "disturbance_type", "none",
+                kind=_choice("disturbance_type", decl("disturbance_type", "none",
                                                          " | ".join(DISTURBANCE_KINDS)),
                              DISTURBANCE_KINDS),
-                magnitude=declare(node, "disturbance_magnitude", [0.0] * n,
+                magnitude=decl("disturbance_magnitude", [0.0] * n,
                                   "per joint N m (amplitude, or standard deviation for noise)"),
-                start=declare(node, "disturbance_start", 0.0, "s"),
-                frequency=declare(node, "disturbance_frequency", 0.0, "Hz (sine)"),
-                seed=declare(node, "disturbance_seed", 0, "noise generator seed"), n=n)
-            wrench = FlangeWrench(declare(node, "wrench", [0.0] * 6,
+                start=decl("disturbance_start", 0.0, "s"),
+                frequency=decl("disturbance_frequency", 0.0, "Hz (sine)"),
+                seed=decl("disturbance_seed", 0, "noise generator seed"), n=n)
+            wrench = FlangeWrench(decl("wrench", [0.0] * 6,
                                           "[Fx, Fy, Fz, Mx, My, Mz] N, N m, base frame, exerted "
                                           "by the flange on the environment"),
-                                  declare(node, "wrench_start", 0.0, "s"),
-                                  declare(node, "wrench_stop", 0.0, "s (0 = never)"))
+                                  decl("wrench_start", 0.0, "s"),
+                                  decl("wrench_stop", 0.0, "s (0 = never)"))
         except InputError as error:
             raise StartupError(str(error)) from None
         try:
