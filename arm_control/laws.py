@@ -68,12 +68,3 @@ def sampled_pd_bounds(robot, q, kv, rate_hz: float, mode: str) -> list[tuple[int
     b = np.diag(robot.inertia(q))
     ratio = np.asarray(kv, dtype=float) / (rate_hz * b)
     return [(i, float(ratio[i]), bound) for i in range(len(b)) if ratio[i] >= bound]
-
-
-def max_start_error(q_first: np.ndarray, q: np.ndarray) -> tuple[int, float]:
-    """(joint index, |error| rad) of the largest gap between a trajectory's first point and q."""
-    gap = np.abs(np.asarray(q_first) - np.asarray(q))
-    i = int(np.argmax(gap))
-    return i, float(gap[i])
-
-
