@@ -466,3 +466,89 @@ def solve_wrist_position(params, target, seed, tolerance, max_step, max_iteratio
             if damping > 1e6:
                 break
     return q, np.sqrt(error)
+
+
+@njit(cache=True)
+def _cross3(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+@njit(cache=True)
+def inertia_derivative(params, q):
+    """dB/dq, (n, n, n): [k, i, j] = d b_ij / d q_k, from the same Jacobian form as
+    ``_inertia_from_frames`` (compiled twin of ``lagrange.inertia_derivative``).
+
+    Joint k+1 turns everything carried by frames > k about z_k through O_k: axes get
+    z_k x axis, points z_k x (p - O_k), world inertias S W - W S.
+    """
+    n = q.shape[0]
+    _, mass, com, inertia, rotor, ratio, _, _, _ = _unpack(params, n)
+    poses = frames(params, q)
+    out = np.zeros((n, n, n))
+    jp = np.zeros((3, n))
+    jo = np.zeros((3, n))
+    d_jp = np.zeros((3, n))
+    d_jo = np.zeros((3, n))
+    world = np.empty((3, 3))
+    for i in range(n):
+        pose = poses[i + 1]
+        rotation = pose[:3, :3]
+        centre = pose[:3, 3] + rotation @ com[i]
+        world[:, :] = rotation @ inertia[i] @ rotation.T
+        jp[:, :] = 0.0
+        jo[:, :] = 0.0
+        for j in range(i + 1):
+            jp[:, j] = _cross3(poses[j, :3, 2], centre - poses[j, :3, 3])
+            jo[:, j] = poses[j, :3, 2]
+        for k in range(i + 1):
+            u = poses[k, :3, 2].copy()
+            o = poses[k, :3, 3].copy()
+            d_centre = _cross3(u, centre - o)
+            d_jp[:, :] = 0.0
+            d_jo[:, :] = 0.0
+            for j in range(i + 1):
+                axis = poses[j, :3, 2]
+                if j >= k + 1:
+                    d_axis = _cross3(u, axis)
+                    d_origin = _cross3(u, poses[j, :3, 3] - o)
+                else:
+                    d_axis = np.zeros(3)
+                    d_origin = np.zeros(3)
+                d_jp[:, j] = _cross3(d_axis, centre - poses[j, :3, 3]) + \
+                    _cross3(axis, d_centre - d_origin)
+                d_jo[:, j] = d_axis
+            skew = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+            d_world = skew @ world - world @ skew
+            term = mass[i] * (d_jp.T @ jp) + jo.T @ world @ d_jo
+            out[k] += term + term.T + jo.T @ d_world @ jo
+    u_vec = np.zeros(n)
+    du = np.zeros(n)
+    for k in range(n):  # rotor k on frame k: B += I_m u u^T, u_j = z_k . z_j (j < k), u_k = k_r
+        axis = poses[k, :3, 2]
+        u_vec[:] = 0.0
+        for j in range(k):
+            u_vec[j] = axis @ poses[j, :3, 2]
+        u_vec[k] = ratio[k]
+        for m in range(k):  # q_{m+1} turns frame k but, of the z_j, only those with j > m
+            du[:] = 0.0
+            turned = _cross3(poses[m, :3, 2], axis)
+            for j in range(m + 1):
+                du[j] = turned @ poses[j, :3, 2]
+            out[m] += rotor[k] * (np.outer(du, u_vec) + np.outer(u_vec, du))
+    return out
+
+
+@njit(cache=True)
+def coriolis(params, q, qd):
+    """C(q, qd), (n, n): Christoffel symbols of ``inertia_derivative`` (eq. 27-28)."""
+    n = q.shape[0]
+    d_b = inertia_derivative(params, q)
+    out = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            total = 0.0
+            for k in range(n):
+                total += (d_b[k, i, j] + d_b[j, i, k] - d_b[i, j, k]) * qd[k]
+            out[i, j] = 0.5 * total
+    return out

@@ -139,7 +139,7 @@ class Robot:
 
     def coriolis(self, q, qd) -> np.ndarray:
         """C(q, qd), (n, n), Christoffel form: C qd is the Coriolis/centrifugal torque (eq. 27-28)."""
-        return lagrange.coriolis(self.dh, self._bodies, self._vector(q), self._vector(qd))
+        return fast.coriolis(self._params, self._vector(q), self._vector(qd))
 
     def gravity(self, q) -> np.ndarray:
         """G(q), (n,) N m, paper eq. (29)."""

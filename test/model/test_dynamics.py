@@ -177,3 +177,18 @@ def test_wrench_enters_as_jacobian_transpose(robot, rng):
         wrench = rng.normal(0, 10, 6)
         difference = robot.inverse_dynamics(q, qd, qdd, wrench) - robot.inverse_dynamics(q, qd, qdd)
         np.testing.assert_allclose(difference, robot.jacobian(q).T @ wrench, atol=1e-11)
+
+
+def test_compiled_coriolis_equals_the_christoffel_reference(friction_robot, rng):
+    from arm_model import fast
+    robot = friction_robot
+    for q, qd, _ in _states(rng, 20):
+        np.testing.assert_allclose(fast.inertia_derivative(robot._params, q),
+                                   lagrange.inertia_derivative(robot.dh, robot.body_list, q),
+                                   atol=1e-10)
+        np.testing.assert_allclose(robot.coriolis(q, qd),
+                                   lagrange.coriolis(robot.dh, robot.body_list, q, qd), atol=1e-10)
+        # and C qd is Newton-Euler's velocity product term
+        np.testing.assert_allclose(robot.coriolis(q, qd) @ qd,
+                                   robot.nonlinear_effects(q, qd) - robot.gravity(q)
+                                   - robot.friction(qd), atol=1e-10)
