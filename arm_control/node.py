@@ -36,6 +36,9 @@ from arm_control.reference import JointTrajectory, TrajectoryError
 from arm_motion.nodeutil import ReasonLog, StartupError, declare, init, load_robot
 
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Publisher history: a reliable writer keeping only the last sample drops what a slower
+# reader (a recorder) has not acknowledged yet when the lockstep loop bursts ahead.
+PUBLISHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BOUND_POLICIES = ("warn", "refuse")
@@ -88,9 +91,9 @@ class ControllerNode:
         self.index_cache: dict[tuple, list[int] | str] = {}
         self.reject_log = ReasonLog(self.log)
         self.cmd_pub = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
-                                                  RELIABLE)
+                                                  PUBLISHED)
         prefix = "/arm_controller/controller_state/"
-        self.state_pubs = [self.node.create_publisher(JointState, prefix + x, RELIABLE)
+        self.state_pubs = [self.node.create_publisher(JointState, prefix + x, PUBLISHED)
                            for x in ("reference", "error", "output")]
         self.node.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
         self.node.create_subscription(JointTrajectoryMsg, "/arm_controller/joint_trajectory",
@@ -104,6 +107,7 @@ class ControllerNode:
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.last_stamp = None  # (sec, nanosec) of the last state answered
+        self.readers_ready = False
 
     # -- parameters -----------------------------------------------------------
     def _read_parameters(self):
@@ -133,6 +137,13 @@ class ControllerNode:
         self.wait_for_trajectory = declare(node, "wait_for_trajectory", False,
                                            "publish no command before a trajectory arrives",
                                            read_only=True)
+        self.wait_for_subscribers = int(declare(
+            node, "wait_for_subscribers", 1, "answer states only once the commands have this many "
+            "matched readers (the simulator, plus a recorder, which also reads the state topics)",
+            read_only=True))
+        if self.wait_for_subscribers < 1:
+            raise StartupError(f"wait_for_subscribers: expected an integer >= 1, got "
+                               f"{self.wait_for_subscribers}")
         tolerance = declare(node, "start_tolerance", 0.1,
                             "rad: largest accepted gap between a trajectory's first point and q",
                             read_only=True)
@@ -270,6 +281,15 @@ class ControllerNode:
         self.q, self.qd, self.measured = q, qd, True
         if self.wait_for_trajectory and self.core.trajectory is None:
             return
+        if not self.readers_ready:
+            # unanswered, the lockstep simulator re-sends this state: answer once every reader
+            # (the simulator, and a recorder that must miss nothing) is matched
+            extra = self.wait_for_subscribers - 1  # readers besides the simulator
+            self.readers_ready = (
+                self.cmd_pub.get_subscription_count() >= self.wait_for_subscribers
+                and all(pub.get_subscription_count() >= extra for pub in self.state_pubs))
+            if not self.readers_ready:
+                return
         stamp = msg.header.stamp
         key = (stamp.sec, stamp.nanosec)
         if key == self.last_stamp:  # a lockstep re-send of a state already answered

@@ -132,11 +132,13 @@ def prepare(options: RunOptions) -> Prepared:
         robot_description_file=str(controller_path), start_delay=0.0)
     parameters["arm_controller"].update(
         control_law=options.controller, robot_description_file=str(controller_path),
-        wait_for_trajectory=True, rate_hz=rate, loop_mode=options.mode)
+        wait_for_trajectory=True, rate_hz=rate, loop_mode=options.mode,
+        wait_for_subscribers=2)  # the simulator and the recorder
     parameters["arm_simulator"].update(
         mode=options.mode, robot_description_file=str(plant_path),
         initial_positions=[float(x) for x in scenario.initial_positions],
-        duration=float(plan.duration), rate_hz=rate)
+        duration=float(plan.duration), rate_hz=rate,
+        wait_for_subscribers=2)  # the controller and the recorder
 
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     out_dir = Path(options.out) if options.out else \
@@ -190,13 +192,17 @@ def _run_inproc(prepared: Prepared):
         kp=np.asarray(ctl.get("kp", [900.0] * prepared.plant_robot.n), dtype=float),
         kv=np.asarray(ctl.get("kv", [60.0] * prepared.plant_robot.n), dtype=float),
         trajectory=prepared.plan.trajectory, trajectory_start=0.0,
-        rate_hz=float(sim["rate_hz"]), duration=float(sim["duration"]),
+        # one step more than the duration: the simulator node also publishes (and the
+        # controller answers) the state at t = duration
+        rate_hz=float(sim["rate_hz"]), duration=float(sim["duration"]) + 1.0 / float(sim["rate_hz"]),
         initial_positions=np.asarray(sim["initial_positions"], dtype=float),
         substeps=int(sim.get("substeps", 1)))
     if result.divergence is not None:
         raise RunError(f"the plant diverged: {result.divergence}")
+    # as /joint_states reports it: the torque applied over the period that just ended
+    effort = np.vstack([np.zeros((1, prepared.plant_robot.n)), result.tau_applied[:-1]])
     tracking = Tracking(t=result.t, joint_names=prepared.plant_robot.joint_names, q=result.q,
-                        qd=result.qd, tau=result.tau_applied, q_d=result.q_d, qd_d=result.qd_d,
+                        qd=result.qd, tau=effort, q_d=result.q_d, qd_d=result.qd_d,
                         qdd_d=result.qdd_d)
     planned = None
     if prepared.scenario.kind == "cartesian":

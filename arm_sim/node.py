@@ -26,10 +26,10 @@ import numpy as np
 import rclpy
 from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from arm_motion.nodeutil import ReasonLog, StartupError, declare, float_list, init, load_robot
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
@@ -40,6 +40,11 @@ MODES = ("lockstep", "realtime")
 TIMEOUT_POLICIES = ("hold", "zero")
 DIVERGENCE_POLICIES = ("exit", "freeze")
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Publisher history: a reliable writer keeping only the last sample drops what a slower
+# reader (a recorder) has not acknowledged yet when the lockstep loop bursts ahead.
+PUBLISHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy's TimeSource
 POLL = 0.05  # s: longest blocking wait, so a signal is noticed promptly
 REPUBLISH = 0.2  # s: lockstep re-sends an unanswered state this often
@@ -80,7 +85,7 @@ class Simulator:
         self.published_at = 0.0
         self.latencies = None  # list of s in realtime mode
         self.diverged = None
-        self.js_pub = self.node.create_publisher(JointState, "/joint_states", RELIABLE)
+        self.js_pub = self.node.create_publisher(JointState, "/joint_states", PUBLISHED)
         self.clock_pub = self.node.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.cmd_sub = self.node.create_subscription(
             Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
@@ -88,6 +93,10 @@ class Simulator:
         self.state_msg.name = self.names
         self.state_msg.effort = [0.0] * n
         self.clock_msg = Clock()
+        # the arm for robot_state_publisher and RViz, as the URDF of the plant's description
+        from arm_motion.urdf import robot_urdf
+        self.description_pub = self.node.create_publisher(String, "/robot_description", LATCHED)
+        self.description_pub.publish(String(data=robot_urdf(self.plant.robot)))
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         # load the compiled dynamics now, not inside the first step
@@ -114,6 +123,12 @@ class Simulator:
             "oldest usable command, s"))
         self.startup_timeout = _positive("startup_timeout", decl(
             "startup_timeout", 30.0, "wall s to wait for the answer to the first state"))
+        self.wait_for_subscribers = int(decl(
+            "wait_for_subscribers", 1, "start only once /joint_states has this many matched "
+            "readers (the controller, plus a recorder that must miss nothing)"))
+        if self.wait_for_subscribers < 1:
+            raise StartupError(f"wait_for_subscribers: expected an integer >= 1, got "
+                               f"{self.wait_for_subscribers}")
         self.stop_on_timeout = decl("stop_on_command_timeout", False,
                                        "exit (code 2) instead of going on after a timeout")
         integrator = _choice("integrator", decl("integrator", "rk4", "rk4 | dop853"),
@@ -204,7 +219,8 @@ class Simulator:
 
     def _matched(self) -> bool:
         """Someone reads the states and someone publishes commands (discovery is done)."""
-        return self.js_pub.get_subscription_count() > 0 and self.cmd_sub.get_publisher_count() > 0
+        return (self.js_pub.get_subscription_count() >= self.wait_for_subscribers
+                and self.cmd_sub.get_publisher_count() > 0)
 
     def _wait_for_controller(self, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
