@@ -95,6 +95,12 @@ class Robot:
                          for j in self.joints])
 
     @property
+    def packed_model(self) -> np.ndarray:
+        """The constant model as one flat read-only vector, the first argument of every
+        compiled function of ``arm_model.fast`` (for callers compiling their own loops)."""
+        return self._params
+
+    @property
     def body_list(self) -> list:
         """Links and motors as the rigid bodies of the paper's eq. (18)."""
         return self._bodies

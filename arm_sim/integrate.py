@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba.core.errors import NumbaError
 from scipy.integrate import solve_ivp
 
 from arm_model import fast
@@ -26,26 +25,13 @@ def rk4_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.n
     Global error O(h^4) with h = dt / substeps; the arm is not stiff at control rates
     (its fastest closed-loop pole is ~Kv/2 = 30 rad/s), so an explicit fourth-order
     method is accurate to ~1e-13 rad per millisecond step. Compiled around arm_model's
-    fast forward dynamics when the model offers its packed parameters (the same
-    arithmetic as ``rk4_step_reference``, ~1.6x faster); otherwise the reference.
+    fast forward dynamics (``robot.packed_model``): the same arithmetic as
+    ``rk4_step_reference``, ~1.6x faster.
     """
-    params = getattr(robot, "_params", None)
-    if params is None or not _KERNEL["ok"]:
-        return rk4_step_reference(robot, q, qd, tau, wrench, dt, substeps)
-    args = (params, np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float),
-            np.ascontiguousarray(tau, dtype=float),
-            _NO_WRENCH if wrench is None else np.ascontiguousarray(wrench, dtype=float),
-            float(dt), int(substeps))
-    try:
-        return _rk4(*args)
-    except NumbaError:  # arm_model's private fast path changed shape: use the public API
-        _KERNEL["ok"] = False
-        return rk4_step_reference(robot, q, qd, tau, wrench, dt, substeps)
-
-
-# TODO(lead): arm_model should expose its compiled forward dynamics publicly; until then the
-# kernel reads Robot._params and falls back to the public API if that ever stops working.
-_KERNEL = {"ok": True}
+    return _rk4(robot.packed_model, np.ascontiguousarray(q, dtype=float),
+                np.ascontiguousarray(qd, dtype=float), np.ascontiguousarray(tau, dtype=float),
+                _NO_WRENCH if wrench is None else np.ascontiguousarray(wrench, dtype=float),
+                float(dt), int(substeps))
 
 
 @njit(cache=True)
