@@ -8,7 +8,9 @@ Launch arguments:
               (absolute, or relative to the package's config/ folder) -> arm_planner's
               scenario_file
   mode        lockstep | realtime     -> arm_simulator's mode
-Anything not given keeps the value of config/gains.yaml.
+Anything not given keeps the value of config/gains.yaml, except what the scenario decides:
+the simulator starts the arm where the scenario starts (initial_positions) and runs for the
+planned duration, and the controller waits for the planned trajectory before it acts.
 """
 import os
 
@@ -34,15 +36,34 @@ def _nodes(context):
     controller = LaunchConfiguration("controller").perform(context)
     scenario = LaunchConfiguration("scenario").perform(context)
     mode = LaunchConfiguration("mode").perform(context)
+    start, duration = scenario_start(scenario_file(scenario), params_file)
     # A parameter dictionary after the file overrides the file's value for that node.
     return [
         Node(package=PACKAGE, executable="planner", name="arm_planner", output="screen",
              parameters=[params_file, {"scenario_file": scenario_file(scenario)}]),
         Node(package=PACKAGE, executable="controller", name="arm_controller", output="screen",
-             parameters=[params_file, {"control_law": controller}]),
+             parameters=[params_file, {"control_law": controller, "wait_for_trajectory": True}]),
         Node(package=PACKAGE, executable="simulator", name="arm_simulator", output="screen",
-             parameters=[params_file, {"mode": mode}]),
+             parameters=[params_file, {"mode": mode, "initial_positions": start,
+                                       "duration": duration}]),
     ]
+
+
+def scenario_start(scenario: str, params_file: str) -> tuple[list[float], float]:
+    """(initial joint positions rad, run duration s) of a scenario as the planner plans it."""
+    import yaml
+    from arm_planner.planner import make_plan
+    from arm_planner.scenario import load_scenario
+    planner = yaml.safe_load(open(params_file))["arm_planner"]["ros__parameters"]
+    loaded = load_scenario(scenario)
+    plan = make_plan(loaded, _robot(planner.get("robot_description_file", "")),
+                     planner.get("spline", "clamped"), planner.get("points_per_segment", 10))
+    return [float(x) for x in loaded.initial_positions], float(plan.duration)
+
+
+def _robot(description: str):
+    from arm_motion.nodeutil import load_robot
+    return load_robot(description)
 
 
 def generate_launch_description():

@@ -17,7 +17,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = ROOT / "launch" / "arm.launch.py"
-SHARE = "/opt/ros/share/arm_motion"
+SHARE = ROOT  # share/arm_motion holds config/ as the source tree does
 
 
 class _Context:
@@ -57,7 +57,7 @@ def _stand_ins():
 
     def get_package_share_directory(package):
         assert package == "arm_motion"
-        return SHARE
+        return str(SHARE)
 
     modules = {
         "launch": types.ModuleType("launch"),
@@ -126,21 +126,40 @@ def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
         assert node["parameters"][0] == params_file
     # the defaults are the file's own values
     assert nodes["controller"]["parameters"][1] == {
-        "control_law": gains["arm_controller"]["ros__parameters"]["control_law"]}
+        "control_law": gains["arm_controller"]["ros__parameters"]["control_law"],
+        "wait_for_trajectory": True}
     assert nodes["planner"]["parameters"][1] == {
         "scenario_file": gains["arm_planner"]["ros__parameters"]["scenario_file"]}
-    assert nodes["simulator"]["parameters"][1] == {
-        "mode": gains["arm_simulator"]["ros__parameters"]["mode"]}
+    # the arm starts where the scenario starts and runs for its duration
+    from arm_planner.scenario import load_scenario
+    scenario = load_scenario(gains["arm_planner"]["ros__parameters"]["scenario_file"])
+    simulator = nodes["simulator"]["parameters"][1]
+    assert simulator["mode"] == gains["arm_simulator"]["ros__parameters"]["mode"]
+    assert simulator["initial_positions"] == scenario.initial_positions.tolist()
+    assert max(abs(x) for x in simulator["initial_positions"]) > 0.1  # pick_place: not home
+    assert simulator["duration"] == scenario.duration
 
 
 def test_arguments_reach_the_node_parameters(monkeypatch):
     _, nodes = _launch(monkeypatch, {"controller": "pdg", "scenario": "step",
                                      "mode": "realtime"})
-    assert nodes["controller"]["parameters"][1] == {"control_law": "pdg"}
+    assert nodes["controller"]["parameters"][1] == {"control_law": "pdg",
+                                                    "wait_for_trajectory": True}
     assert nodes["planner"]["parameters"][1] == {"scenario_file": "scenarios/step.yaml"}
-    assert nodes["simulator"]["parameters"][1] == {"mode": "realtime"}
-    _, nodes = _launch(monkeypatch, {"scenario": "/tmp/my_scenario.yaml"})
-    assert nodes["planner"]["parameters"][1] == {"scenario_file": "/tmp/my_scenario.yaml"}
+    assert nodes["simulator"]["parameters"][1] == {"mode": "realtime",
+                                                   "initial_positions": [0.0] * 6,
+                                                   "duration": 2.0}
+
+
+def test_a_scenario_path_is_kept(monkeypatch, tmp_path):
+    path = tmp_path / "my_scenario.yaml"
+    path.write_text(yaml.safe_dump({"type": "step", "duration": 1.5, "target_deg": [10] * 6,
+                                    "initial_positions_deg": [5] * 6}))
+    _, nodes = _launch(monkeypatch, {"scenario": str(path)})
+    assert nodes["planner"]["parameters"][1] == {"scenario_file": str(path)}
+    simulator = nodes["simulator"]["parameters"][1]
+    assert simulator["duration"] == 1.5
+    assert simulator["initial_positions"] == pytest.approx([0.08726646259971647] * 6)
 
 
 def test_a_bad_choice_is_refused(monkeypatch):
