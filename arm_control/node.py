@@ -14,12 +14,16 @@ sensor_msgs/JointState topics stamped with the state's sim time, names = joints:
 A trajectory's header.stamp is the absolute sim time of its time zero (stamp 0 = sim time
 0), unlike JTC where 0 means "now". kp, kv, control_law and gravity_compensation may be
 changed at run time through the parameter service; they are validated first.
+Commands only ever answer states: when no valid state comes for ``state_timeout`` wall s
+(the simulator died) the controller logs once that it has stopped commanding, and once
+again when states come back (a restarted simulator is answered from its first state).
 """
 from __future__ import annotations
 
 import gc
 import math
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -38,7 +42,7 @@ from arm_motion.nodeutil import ReasonLog, StartupError, declare, init, load_rob
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # Publisher history: a reliable writer keeping only the last sample drops what a slower
 # reader (a recorder) has not acknowledged yet when the lockstep loop bursts ahead.
-PUBLISHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+PUBLISHED = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # ~1 s at 1 kHz
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BOUND_POLICIES = ("warn", "refuse")
@@ -108,6 +112,8 @@ class ControllerNode:
         self.executor.add_node(self.node)
         self.last_stamp = None  # (sec, nanosec) of the last state answered
         self.readers_ready = False
+        self.state_at = None      # time.monotonic() of the newest valid state
+        self.states_lost = False  # state_timeout passed without a valid state (logged once)
 
     # -- parameters -----------------------------------------------------------
     def _read_parameters(self):
@@ -144,6 +150,12 @@ class ControllerNode:
         if self.wait_for_subscribers < 1:
             raise StartupError(f"wait_for_subscribers: expected an integer >= 1, got "
                                f"{self.wait_for_subscribers}")
+        self.state_timeout = declare(
+            node, "state_timeout", 1.0, "wall s without a valid /joint_states after which the "
+            "controller logs that it has stopped commanding (0 = never)", read_only=True)
+        if not (math.isfinite(self.state_timeout) and self.state_timeout >= 0.0):
+            raise StartupError(f"state_timeout: expected a finite time >= 0 s, "
+                               f"got {self.state_timeout!r}")
         tolerance = declare(node, "start_tolerance", 0.1,
                             "rad: largest accepted gap between a trajectory's first point and q",
                             read_only=True)
@@ -279,6 +291,11 @@ class ControllerNode:
                 return self._reject_state(f"{label} of {self.core.joint_names[i]}: expected a "
                                           f"finite value, got {float(values[i])!r}")
         self.q, self.qd, self.measured = q, qd, True
+        self.state_at = time.monotonic()
+        if self.states_lost:
+            self.states_lost = False
+            self.log.info(f"/joint_states again at sim time {msg.header.stamp.sec}."
+                          f"{msg.header.stamp.nanosec:09d} s: commanding")
         if self.wait_for_trajectory and self.core.trajectory is None:
             return
         if not self.readers_ready:
@@ -340,7 +357,16 @@ class ControllerNode:
         gc.freeze()  # no collector stalls in the loop (the start-up objects are never freed)
         while not self.stop:
             self.executor.spin_once(timeout_sec=POLL)
+            self._check_state_timeout()
         return 0
+
+    def _check_state_timeout(self) -> None:
+        """Commands only answer states: say so once when none came for state_timeout s."""
+        if (self.state_timeout and self.state_at is not None and not self.states_lost
+                and time.monotonic() - self.state_at > self.state_timeout):
+            self.states_lost = True
+            self.log.warning(f"no valid /joint_states for state_timeout = {self.state_timeout:g} s"
+                             f": no commands are published until the simulator is back")
 
     def destroy(self):
         self.executor.shutdown(timeout_sec=1.0)

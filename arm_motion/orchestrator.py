@@ -233,11 +233,12 @@ def _run_dds(prepared: Prepared) -> Path:
     previous = {sig: signal.signal(sig, _raise_interrupted)
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        recorder = start("recorder", {"output": str(bag_path)}, params=False)
-        _await(recorder, "recording", started)
+        # All four start at once: the nodes gate themselves (the controller waits for the
+        # trajectory and for its readers, the simulator for its readers), so nothing is
+        # published before the recorder listens.
+        start("recorder", {"output": str(bag_path)}, params=False)
         start("planner")
-        controller = start("controller")
-        _await(controller, "trajectory accepted", started)
+        start("controller")
         simulator = start("simulator")
         _supervise(simulator, started, duration, options.progress, domain)
     except _Interrupted as interrupt:
@@ -251,16 +252,6 @@ def _run_dds(prepared: Prepared) -> Path:
     if failures:
         raise RunError(failures)
     return bag_path
-
-
-def _await(proc: NodeProcess, pattern: str, started: dict) -> None:
-    deadline = time.monotonic() + _START_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if proc.wait_for_log(pattern, 0.5):
-            return
-        _check_alive(started, exclude=())
-    raise RunError(f"{proc.name} did not log {pattern!r} within {_START_TIMEOUT_S:g} s; its last "
-                   f"lines:\n{proc.log_tail()}")
 
 
 def _check_alive(started: dict, exclude=("simulator",)) -> None:

@@ -42,7 +42,7 @@ DIVERGENCE_POLICIES = ("exit", "freeze")
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # Publisher history: a reliable writer keeping only the last sample drops what a slower
 # reader (a recorder) has not acknowledged yet when the lockstep loop bursts ahead.
-PUBLISHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+PUBLISHED = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # ~1 s at 1 kHz
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy's TimeSource
