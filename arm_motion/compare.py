@@ -66,11 +66,25 @@ def tables(metrics: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+def _plot(bag: Path, run_dir: Path, title: str, robot_file: str) -> dict:
+    """Plots of one recorded run (in a worker process, beside the next run)."""
+    from arm_model import Robot
+    from arm_motion.plots import plots_from_bag
+    return plots_from_bag(bag, Robot.from_yaml(robot_file), run_dir, title)
+
+
 def compare(out: str | Path = "runs/compare", transport: str = "dds", mode: str = "lockstep",
             progress: bool = True, plots: bool = True) -> CompareReport:
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    metrics, dirs = {}, {}
+    metrics, dirs, pending = {}, {}, {}
+    # Over DDS the plots of run k are drawn in one worker process while run k+1 runs: the
+    # lockstep loop waits on messages more than it computes, so both fit on two cores.
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) \
+        if plots and transport == "dds" else None
     for scenario, law, spline in RUNS:
         name = f"{scenario}-{law}-{spline}"
         run_dir = out / name
@@ -81,9 +95,20 @@ def compare(out: str | Path = "runs/compare", transport: str = "dds", mode: str 
             print(f"running {name} ({transport}, {mode})", flush=True)
         result = orchestrator.run(orchestrator.RunOptions(
             scenario=scenario, controller=law, spline=spline, mode=mode, transport=transport,
-            out=str(run_dir), progress=progress, plots=plots))
+            out=str(run_dir), progress=progress, plots=plots and pool is None))
         metrics[(scenario, law, spline)] = result.metrics
         dirs[name] = result
+        if pool is not None:
+            title = f"{scenario} {law.upper()} ({spline})"
+            pending[name] = pool.submit(_plot, result.bag, run_dir, title,
+                                        str(orchestrator.config_file("robot.yaml")))
+    if pool is not None:
+        for name, future in pending.items():
+            result = dirs[name]
+            result.plots = future.result()
+            (result.out_dir / "report.md").write_text(
+                orchestrator.run_report(result.metrics, result.plots, result.bag))
+        pool.shutdown()
     text = tables(metrics)
     lines = ["# arm_motion against the paper", "",
              f"Each run: {transport} transport, {mode} mode, the default robot and gains "
