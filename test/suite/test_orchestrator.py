@@ -38,10 +38,17 @@ def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, do
     dds = _run(tmp_path, short_step, "dds", controller="ctc")
     bag = read_bag(dds.bag)
     steps = 301  # states 0..300 of 0.3 s at 1 kHz
-    for topic in ("/joint_states", "/arm_controller/controller_state/reference",
+    # every state once (a lockstep re-send of an unanswered state repeats it exactly)
+    states = bag["/joint_states"]
+    stamps, first = np.unique(states.stamp_ns, return_index=True)
+    np.testing.assert_array_equal(stamps, np.arange(steps) * 1_000_000)
+    for k in range(len(states)):
+        original = first[np.searchsorted(stamps, states.stamp_ns[k])]
+        np.testing.assert_array_equal(states.position[k], states.position[original])
+    for topic in ("/arm_controller/controller_state/reference",
                   "/arm_controller/controller_state/error", "/arm_controller/controller_state/output",
                   "/effort_controller/commands"):
-        assert bag.counts[topic] == steps, topic
+        assert bag.counts[topic] == steps, topic  # the controller answers each stamp once
     assert bag.counts["/arm_controller/joint_trajectory"] == 1
     assert bag.counts["/robot_description"] == 1
     assert json.loads((dds.out_dir / "metrics.json").read_text())["rms_error_deg"] == \
