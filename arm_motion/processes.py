@@ -98,6 +98,8 @@ def _parameter_text(value) -> str:
                               for v in value) + "]"
     if isinstance(value, float):
         return repr(value)
+    if value == "":
+        return "''"  # an empty string: `-p name:=` alone does not parse
     return str(value)
 
 
