@@ -28,6 +28,7 @@ import time
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -369,6 +370,11 @@ class ControllerNode:
                              f": no commands are published until the simulator is back")
 
     def destroy(self):
+        # a writer's history goes with its node: let a lagging reader (the recorder) take
+        # every command and state published so far before the node goes (at most 1 s)
+        deadline = time.monotonic() + 1.0
+        for pub in (self.cmd_pub, *self.state_pubs):
+            pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
 

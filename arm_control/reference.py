@@ -3,8 +3,9 @@ joint_trajectory_controller does (``trajectory.cpp``):
 
 - points with positions only: linear interpolation;
 - with velocities: cubic Hermite; with velocities and accelerations: quintic Hermite;
-- before the first point and after the last: hold that point's position, at rest
-  (on the knots themselves the polynomial gives the point's own velocity and acceleration).
+- before the first point and from the last on: hold that point's position, at rest
+  (on the first and inner knots the polynomial gives the point's own velocity and
+  acceleration: always the value on the right of t, which a sampled controller holds).
 
 ``JointTrajectory`` is validated at construction (names, sizes, finite values,
 strictly increasing times), each rejection with its reason, as JTC validates
@@ -94,7 +95,9 @@ class JointTrajectory:
         times = self.times
         if t < times[0] or len(times) == 1:
             return self._hold(0)
-        if t > times[-1]:
+        if t >= times[-1]:
+            # from the last knot on, the hold: a sampled controller applies what it samples at
+            # t over [t, t + T), so at the knot itself the right-hand limit (at rest) is meant
             return self._hold(-1)
         k = min(int(np.searchsorted(times, t, side="right")) - 1, len(times) - 2)
         c = self._coefficients[k]

@@ -25,6 +25,9 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--transport", default="dds", choices=orchestrator.TRANSPORTS,
                         help="dds: three node processes and a recorder; inproc: the same cores "
                              "in this process, no DDS and no bag")
+    parser.add_argument("--hold", default="zoh", choices=orchestrator.HOLDS,
+                        help="zoh: torque held over each period (the nodes); continuous: the law "
+                             "at every integrator stage, as the paper's Simulink (inproc only)")
     parser.add_argument("--robot", metavar="FILE", help="plant's robot description YAML")
     parser.add_argument("--controller-robot", metavar="FILE",
                         help="controller's model (default: the plant's), e.g. a wrong one on purpose")
@@ -42,7 +45,7 @@ def _options(args) -> orchestrator.RunOptions:
         scenario=args.scenario, controller=args.controller, spline=args.spline, mode=args.mode,
         transport=args.transport, robot=args.robot, controller_robot=args.controller_robot,
         gains=args.gains, out=args.out, points_per_segment=args.points_per_segment,
-        progress=not args.quiet, plots=not args.no_plots)
+        progress=not args.quiet, plots=not args.no_plots, hold=args.hold)
 
 
 def _cmd_run(args) -> int:
@@ -61,7 +64,7 @@ def _cmd_run(args) -> int:
 def _cmd_compare(args) -> int:
     from arm_motion.compare import compare
     report = compare(out=args.out, transport=args.transport, mode=args.mode,
-                     progress=not args.quiet, plots=not args.no_plots)
+                     progress=not args.quiet, plots=not args.no_plots, hold=args.hold)
     print(report.tables)
     print(f"report and plots: {report.path}")
     return 0

@@ -21,6 +21,9 @@ PAPER = {
 RUNS = [("step", "ctc", "clamped"), ("step", "pdg", "clamped"),
         ("pick_place", "ctc", "clamped"), ("pick_place", "ctc", "natural"),
         ("pick_place", "pdg", "clamped"), ("pick_place", "pdg", "natural")]
+# The paper's own set-up, a continuous-time law (Simulink), in process: what is left of the
+# CTC error once the sampling is gone is the spline's doing.
+CONTINUOUS_RUNS = [("pick_place", "ctc", "clamped"), ("pick_place", "ctc", "natural")]
 
 
 @dataclass
@@ -34,8 +37,11 @@ def _row(values, fmt="{:.2e}"):
     return " | ".join(fmt.format(v) for v in values)
 
 
-def tables(metrics: dict) -> str:
-    """Markdown tables of the paper's figures beside ours. metrics: (scenario, law, spline) -> dict."""
+def tables(metrics: dict, continuous: dict | None = None) -> str:
+    """Markdown tables of the paper's figures beside ours.
+
+    metrics: (scenario, law, spline) -> metrics of RUNS; continuous: the same of
+    CONTINUOUS_RUNS with the continuous-time law, or None."""
     out = []
     names = metrics[RUNS[0]]["joint_names"]
     step_ctc, step_pdg = metrics[("step", "ctc", "clamped")], metrics[("step", "pdg", "clamped")]
@@ -60,6 +66,18 @@ def tables(metrics: dict) -> str:
                 "ours, natural: max | ours, clamped: max |", "|---|---|---|---|---|---|"]
         for k, name in enumerate(names):
             out.append(f"| {name} | {PAPER[('pick_place', law)][1][k]:.2e} | "
+                       f"{natural['rms_error_deg'][k]:.2e} | {clamped['rms_error_deg'][k]:.2e} | "
+                       f"{natural['max_abs_error_deg'][k]:.2e} | "
+                       f"{clamped['max_abs_error_deg'][k]:.2e} |")
+    if continuous:
+        clamped = continuous[("pick_place", "ctc", "clamped")]
+        natural = continuous[("pick_place", "ctc", "natural")]
+        out += ["", "### Pick and place, CTC, continuous-time law as in the paper's Simulink "
+                    "(in process, no sampling): RMS tracking error, deg", "",
+                "| joint | paper (natural spline) | ours, natural | ours, clamped | "
+                "ours, natural: max | ours, clamped: max |", "|---|---|---|---|---|---|"]
+        for k, name in enumerate(names):
+            out.append(f"| {name} | {PAPER[('pick_place', 'ctc')][1][k]:.2e} | "
                        f"{natural['rms_error_deg'][k]:.2e} | {clamped['rms_error_deg'][k]:.2e} | "
                        f"{natural['max_abs_error_deg'][k]:.2e} | "
                        f"{clamped['max_abs_error_deg'][k]:.2e} |")
@@ -109,7 +127,16 @@ def compare(out: str | Path = "runs/compare", transport: str = "dds", mode: str 
             (result.out_dir / "report.md").write_text(
                 orchestrator.run_report(result.metrics, result.plots, result.bag))
         pool.shutdown()
-    text = tables(metrics)
+    continuous = {}
+    for scenario, law, spline in CONTINUOUS_RUNS:
+        name = f"{scenario}-{law}-{spline}-continuous"
+        if progress:
+            print(f"running {name} (inproc, continuous-time law)", flush=True)
+        result = orchestrator.run(orchestrator.RunOptions(
+            scenario=scenario, controller=law, spline=spline, transport="inproc",
+            hold="continuous", out=str(out / name), progress=False, plots=False))
+        continuous[(scenario, law, spline)] = result.metrics
+    text = tables(metrics, continuous)
     lines = ["# arm_motion against the paper", "",
              f"Each run: {transport} transport, {mode} mode, the default robot and gains "
              "(Kp = 900, Kv = 60). Errors e = q_d - q in degrees.", "", text, "## Runs", ""]

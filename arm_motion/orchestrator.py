@@ -26,6 +26,7 @@ CONTROL_LAWS = ("ctc", "pdg")
 SPLINES = ("clamped", "natural")
 MODES = ("lockstep", "realtime")
 TRANSPORTS = ("dds", "inproc")
+HOLDS = ("zoh", "continuous")
 NODE_SECTIONS = ("arm_planner", "arm_controller", "arm_simulator")
 _START_TIMEOUT_S = 60.0  # wall s for a node to come up (first numba compile included)
 
@@ -50,16 +51,22 @@ class RunOptions:
     points_per_segment: int | None = None
     progress: bool = True
     plots: bool = True
+    # zoh: the torque held over each period, as the nodes do; continuous: the law evaluated at
+    # every integrator stage, the paper's continuous-time Simulink set-up (in process only)
+    hold: str = "zoh"
 
     def __post_init__(self):
         for name, allowed in (("controller", CONTROL_LAWS), ("spline", SPLINES),
-                              ("mode", MODES), ("transport", TRANSPORTS)):
+                              ("mode", MODES), ("transport", TRANSPORTS), ("hold", HOLDS)):
             value = getattr(self, name)
             if value not in allowed:
                 raise ValueError(f"--{name}: expected one of {', '.join(allowed)}, got {value!r}")
         if self.transport == "inproc" and self.mode == "realtime":
             raise ValueError("--mode realtime needs --transport dds (in process there is no wall "
                              "clock loop)")
+        if self.hold == "continuous" and self.transport != "inproc":
+            raise ValueError("--hold continuous needs --transport inproc (nodes exchange "
+                             "sampled commands)")
 
 
 @dataclass
@@ -196,7 +203,7 @@ def _run_inproc(prepared: Prepared):
         # controller answers) the state at t = duration
         rate_hz=float(sim["rate_hz"]), duration=float(sim["duration"]) + 1.0 / float(sim["rate_hz"]),
         initial_positions=np.asarray(sim["initial_positions"], dtype=float),
-        substeps=int(sim.get("substeps", 1)))
+        substeps=int(sim.get("substeps", 1)), hold=prepared.options.hold)
     if result.divergence is not None:
         raise RunError(f"the plant diverged: {result.divergence}")
     # as /joint_states reports it: the torque applied over the period that just ended
@@ -367,7 +374,8 @@ def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResul
     options = prepared.options
     metrics["run"] = {"scenario": prepared.scenario.name, "controller": options.controller,
                       "spline": options.spline, "mode": options.mode,
-                      "transport": options.transport, "time_scale": prepared.plan.time_scale}
+                      "transport": options.transport, "hold": options.hold,
+                      "time_scale": prepared.plan.time_scale}
     out = prepared.out_dir
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     plots = {}

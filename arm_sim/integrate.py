@@ -89,7 +89,10 @@ def rk4_step_feedback(robot, q: np.ndarray, qd: np.ndarray, torque, wrench: np.n
         q3, v3 = q + half * v2, qd + half * a2
         a3 = fd(q3, v3, torque(s + half, q3, v3), wrench)
         q4, v4 = q + h * v3, qd + h * a3
-        a4 = fd(q4, v4, torque(s + h, q4, v4), wrench)
+        # The last stage belongs to [s, s + h]: a reference that is only piecewise smooth in
+        # time (a spline's end, where the hold begins) must be read from the left there, as
+        # the first stage reads it from the right.
+        a4 = fd(q4, v4, torque(np.nextafter(s + h, s), q4, v4), wrench)
         q = q + (h / 6.0) * (qd + 2.0 * (v2 + v3) + v4)
         qd = qd + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
     return q, qd

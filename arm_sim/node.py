@@ -397,6 +397,9 @@ class Simulator:
             json.dump(stats, handle, indent=1)
 
     def destroy(self):
+        # a writer's history goes with its node: let a lagging reader (the recorder) take
+        # every state published so far before the node goes (at most 1 s)
+        self.js_pub.wait_for_all_acked(Duration(seconds=1.0))
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
 

@@ -23,7 +23,7 @@ def test_cubic_hermite_reproduces_a_cubic():
     poly = np.polynomial.Polynomial([0.3, -1.0, 2.0, -0.7])
     times = np.array([0.0, 0.4, 1.5])
     traj = JointTrajectory(("a",), times, poly(times)[:, None], poly.deriv()(times)[:, None])
-    for t in np.linspace(0, 1.5, 31):
+    for t in np.linspace(0, 1.5, 31)[:-1]:  # [t0, t_end): from t_end on the hold applies
         q, qd, qdd = traj.sample(t)
         assert q[0] == pytest.approx(poly(t), abs=1e-12)
         assert qd[0] == pytest.approx(poly.deriv()(t), abs=1e-11)
@@ -36,11 +36,24 @@ def test_quintic_hermite_reproduces_a_quintic():
     d1, d2 = poly.deriv(), poly.deriv(2)
     traj = JointTrajectory(("a",), times, poly(times)[:, None], d1(times)[:, None],
                            d2(times)[:, None])
-    for t in np.linspace(0, 1.9, 39):
+    for t in np.linspace(0, 1.9, 39)[:-1]:
         q, qd, qdd = traj.sample(t)
         assert q[0] == pytest.approx(poly(t), abs=1e-12)
         assert qd[0] == pytest.approx(d1(t), abs=1e-11)
         assert qdd[0] == pytest.approx(d2(t), abs=1e-10)
+
+
+def test_samples_are_right_limits_at_the_ends():
+    """What a sampled controller holds over [t, t + T): the motion from the first knot on,
+    the rest from the last knot on (the spline's end acceleration is not held past the end)."""
+    times = np.array([0.0, 1.0])
+    traj = JointTrajectory(("a",), times, [[0.0], [1.0]], [[0.0], [0.0]], [[2.0], [-3.0]])
+    q, qd, qdd = traj.sample(0.0)
+    assert (q[0], qd[0], qdd[0]) == (0.0, 0.0, 2.0)
+    q, qd, qdd = traj.sample(1.0)
+    assert (q[0], qd[0], qdd[0]) == (1.0, 0.0, 0.0)
+    q, qd, qdd = traj.sample(np.nextafter(1.0, 0.0))
+    assert q[0] == pytest.approx(1.0) and qdd[0] == pytest.approx(-3.0)
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -96,7 +96,8 @@ def test_controller_sampling_reproduces_the_spline(knots, kind):
     grid = np.linspace(times[0], times[-1], 5001)
     worst = max(np.abs(trajectory.sample(t)[0] - spline(t)).max() for t in grid)
     assert worst < 1e-12
-    worst_velocity = max(np.abs(trajectory.sample(t)[1] - spline(t, 1)).max() for t in grid)
+    # velocities on [t0, t_end): from the last knot on the controller holds the end at rest
+    worst_velocity = max(np.abs(trajectory.sample(t)[1] - spline(t, 1)).max() for t in grid[:-1])
     assert worst_velocity < 1e-9
 
 
