@@ -64,7 +64,7 @@ def _cmd_run(args) -> int:
 def _cmd_compare(args) -> int:
     from arm_motion.compare import compare
     report = compare(out=args.out, transport=args.transport, mode=args.mode,
-                     progress=not args.quiet, plots=not args.no_plots, hold=args.hold)
+                     progress=not args.quiet, plots=not args.no_plots)
     print(report.tables)
     print(f"report and plots: {report.path}")
     return 0

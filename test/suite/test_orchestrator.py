@@ -77,7 +77,7 @@ def test_a_node_that_fails_makes_the_run_fail_with_its_log(tmp_path, short_step,
 
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "arm_motion", *args], capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=230)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -110,3 +110,15 @@ def test_cli_help_everywhere():
     for args in ((), ("run",), ("compare",), ("fk",), ("ik",), ("urdf",)):
         result = _cli(*args, "--help")
         assert result.returncode == 0 and "usage: arm-motion" in result.stdout
+
+
+@pytest.mark.timeout(240)
+def test_cli_compare_in_process_prints_the_papers_tables(tmp_path):
+    result = _cli("compare", "--transport", "inproc", "--out", str(tmp_path / "cmp"), "--quiet",
+                  "--no-plots")
+    assert result.returncode == 0, result.stderr
+    for heading in ("Step response, CTC", "Step response, PD+G", "Pick and place, CTC",
+                    "Pick and place, PD+G", "continuous-time law"):
+        assert heading in result.stdout
+    assert "| joint1 | 2.50e-14 |" in result.stdout  # the paper's CTC settling error
+    assert (tmp_path / "cmp" / "report.md").is_file()
