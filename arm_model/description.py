@@ -8,7 +8,6 @@ Conventions (REP 103): SI units, radians. Standard (distal) DH, paper eq. (1):
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ import numpy as np
 import yaml
 
 from arm_model.errors import DescriptionError
+from arm_model.yamlcheck import TOP_LEVEL, Reader
 
 
 @dataclass(frozen=True)
@@ -91,59 +91,7 @@ class Joint:
 # was expected, so a user's mistake is one clear line.
 
 
-class _Reader:
-    def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, path: str, expected: str, got: Any = None, *, show_got: bool = True) -> None:
-        tail = f", got {got!r}" if show_got else ""
-        raise DescriptionError(f"{self.source}: {path}: expected {expected}{tail}")
-
-    def mapping(self, value: Any, path: str, required: set[str], optional: set[str]) -> dict:
-        if not isinstance(value, dict):
-            self.fail(path, "a mapping", value)
-        missing = sorted(required - value.keys())
-        if missing:
-            self.fail(path, f"key '{missing[0]}' (required keys: {sorted(required)})",
-                      show_got=False)
-        unknown = sorted(set(value) - required - optional)
-        if unknown:
-            self.fail(unknown[0] if path == "(top level)" else f"{path}.{unknown[0]}",
-                      f"one of the keys {sorted(required | optional)} (unknown key)", show_got=False)
-        return value
-
-    def number(self, value: Any, path: str, *, minimum: float | None = None,
-               positive: bool = False) -> float:
-        # YAML 1.1 reads '4e-4' (no dot) as a string: accept both spellings.
-        if isinstance(value, bool):
-            self.fail(path, "a number", value)
-        if isinstance(value, str):
-            try:
-                number = float(value)
-            except ValueError:
-                self.fail(path, "a number", value)
-        elif isinstance(value, (int, float)):
-            number = float(value)
-        else:
-            self.fail(path, "a number", value)
-        if not math.isfinite(number):
-            self.fail(path, "a finite number", value)
-        if positive and number <= 0.0:
-            self.fail(path, "a positive number", value)
-        if minimum is not None and number < minimum:
-            self.fail(path, f"a number >= {minimum}", value)
-        return number
-
-    def vector(self, value: Any, path: str, length: int) -> np.ndarray:
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            self.fail(path, f"a list of {length} numbers", value)
-        return np.array([self.number(v, f"{path}[{k}]") for k, v in enumerate(value)])
-
-    def optional_positive(self, value: Any, path: str) -> float | None:
-        return None if value is None else self.number(value, path, positive=True)
-
-
-def _inertia_tensor(reader: _Reader, value: Any, path: str) -> np.ndarray:
+def _inertia_tensor(reader: Reader, value: Any, path: str) -> np.ndarray:
     ixx, iyy, izz, ixy, ixz, iyz = reader.vector(value, path, 6)
     tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     principal = np.linalg.eigvalsh(tensor)
@@ -159,7 +107,7 @@ def _inertia_tensor(reader: _Reader, value: Any, path: str) -> np.ndarray:
     return tensor
 
 
-def _joint(reader: _Reader, value: Any, index: int) -> Joint:
+def _joint(reader: Reader, value: Any, index: int) -> Joint:
     path = f"joints[{index}]"
     raw = reader.mapping(value, path, {"name", "dh", "link"}, {"motor", "friction", "limits"})
     name = raw["name"]
@@ -212,8 +160,8 @@ def _joint(reader: _Reader, value: Any, index: int) -> Joint:
 def parse_description(data: Any, source: str = "<robot description>") -> tuple[str, np.ndarray,
                                                                                 tuple[Joint, ...]]:
     """Validate a parsed YAML document; return (name, gravity (3,) m/s^2 base frame, joints)."""
-    reader = _Reader(source)
-    raw = reader.mapping(data, "(top level)", {"name", "joints"}, {"gravity"})
+    reader = Reader(source, DescriptionError)
+    raw = reader.mapping(data, TOP_LEVEL, {"name", "joints"}, {"gravity"})
     name = raw["name"]
     if not isinstance(name, str) or not name:
         reader.fail("name", "a non-empty string", name)

@@ -42,6 +42,7 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from arm_model import IKError, Robot, config_dir
+from arm_model.yamlcheck import Reader
 from arm_planner.cartesian import PROFILES, WRIST_MARGIN_RAD, CartesianPath
 from arm_planner.errors import ScenarioError
 
@@ -268,54 +269,11 @@ class _Said(str):
         return str(self)
 
 
-class _Reader:
-    """Validation helpers; every failure names the file, the key path and the expectation."""
+class _Reader(Reader):
+    """The project's YAML validator with the scenario's joint-angle keys (rad or _deg)."""
 
     def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, path: str, expected: str, got: Any = None, *, show_got: bool = True):
-        tail = f", got {got!r}" if show_got else ""
-        raise ScenarioError(f"{self.source}: {path}: expected {expected}{tail}")
-
-    def keys(self, value: dict, path: str, allowed: set[str]) -> None:
-        unknown = sorted(set(value) - allowed)
-        if unknown:
-            where = unknown[0] if path == "(top level)" else f"{path}.{unknown[0]}"
-            self.fail(where, f"one of the keys {sorted(allowed)} (unknown key)", show_got=False)
-
-    def mapping(self, value: Any, path: str, required: set[str], optional: set[str]) -> dict:
-        if not isinstance(value, dict):
-            self.fail(path, "a mapping", value)
-        missing = sorted(required - value.keys())
-        if missing:
-            self.fail(path, f"key '{missing[0]}' (required keys: {sorted(required)})",
-                      show_got=False)
-        self.keys(value, path, required | optional)
-        return value
-
-    def number(self, value: Any, path: str, *, minimum: float | None = None,
-               positive: bool = False) -> float:
-        # YAML 1.1 reads '4e-4' (no dot) as a string and '.nan' as a float: handle both.
-        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-            self.fail(path, "a number", value)
-        try:
-            number = float(value)
-        except ValueError:
-            self.fail(path, "a number", value)
-        if not math.isfinite(number):
-            self.fail(path, "a finite number", value)
-        if positive and number <= 0.0:
-            self.fail(path, "a positive number", value)
-        if minimum is not None and number < minimum:
-            self.fail(path, f"a number >= {minimum:g}", value)
-        return number
-
-    def vector(self, value: Any, path: str, length: int, *, positive: bool = False) -> np.ndarray:
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            self.fail(path, f"a list of {length} numbers", value)
-        return np.array([self.number(v, f"{path}[{k}]", positive=positive)
-                         for k, v in enumerate(value)])
+        super().__init__(source, ScenarioError)
 
     def angles(self, data: dict, key: str, n: int, *, default: np.ndarray | None = None,
                prefix: str = "") -> np.ndarray:
