@@ -99,8 +99,11 @@ def _description_path(value: str | None) -> Path:
     return path if path.is_absolute() or path.is_file() else config_file(value)
 
 
-def load_gains(path: str | None) -> dict:
-    """The ROS parameter file as {node section: parameters}; errors name the file and key."""
+def load_gains(path: str | None, n: int | None = None) -> dict:
+    """The ROS parameter file as {node section: parameters}; errors name the file and key.
+
+    With ``n`` (the controller model's joints) what the run itself reads from the file is
+    checked too, before any node starts (the nodes check every parameter again)."""
     source = Path(path).expanduser() if path else config_file("gains.yaml")
     data = read_yaml(source)
     if not isinstance(data, dict):
@@ -113,7 +116,36 @@ def load_gains(path: str | None) -> dict:
         if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
             raise ValueError(f"{source}: {node}.ros__parameters: expected a mapping")
         sections[node] = dict(body["ros__parameters"])
+    if n is not None:
+        _check_run_parameters(sections, source, n)
     return sections
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_run_parameters(sections: dict, source: Path, n: int) -> None:
+    """Gains, rate and via-point count of a parameter file: ValueError naming file and key."""
+    from arm_control.laws import GainError, validate_gains
+    ctl = sections.get("arm_controller", {})
+    for key, default in (("kp", 900.0), ("kv", 60.0)):
+        value = ctl.get(key, [default] * n)
+        if not isinstance(value, list) or not all(_is_number(x) for x in value):
+            raise ValueError(f"{source}: arm_controller.ros__parameters.{key}: expected a list "
+                             f"of {n} numbers, got {value!r}")
+    try:
+        validate_gains(ctl.get("kp", [900.0] * n), ctl.get("kv", [60.0] * n), n)
+    except GainError as error:  # names kp or kv
+        raise ValueError(f"{source}: arm_controller.ros__parameters.{error}") from None
+    rate = sections.get("arm_simulator", {}).get("rate_hz", 1000.0)
+    if not (_is_number(rate) and np.isfinite(rate) and rate > 0):
+        raise ValueError(f"{source}: arm_simulator.ros__parameters.rate_hz: expected a rate > 0 "
+                         f"Hz, got {rate!r}")
+    points = sections.get("arm_planner", {}).get("points_per_segment", 1)
+    if not (isinstance(points, int) and not isinstance(points, bool) and points >= 1):
+        raise ValueError(f"{source}: arm_planner.ros__parameters.points_per_segment: expected an "
+                         f"integer >= 1, got {points!r}")
 
 
 def prepare(options: RunOptions) -> Prepared:
@@ -127,7 +159,7 @@ def prepare(options: RunOptions) -> Prepared:
     controller_robot = Robot.from_yaml(controller_path)
     scenario_path = resolve(options.scenario)
     scenario = load_scenario(scenario_path, controller_robot)
-    gains = load_gains(options.gains)
+    gains = load_gains(options.gains, controller_robot.n)
     points = options.points_per_segment or int(
         gains.get("arm_planner", {}).get("points_per_segment", DEFAULT_POINTS_PER_SEGMENT))
     plan = make_plan(scenario, controller_robot, options.spline, points)

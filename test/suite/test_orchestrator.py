@@ -68,10 +68,11 @@ def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, do
 @pytest.mark.timeout(120)
 def test_a_node_that_fails_makes_the_run_fail_with_its_log(tmp_path, short_step, domain_env):
     gains = yaml.safe_load((orchestrator.config_file("gains.yaml")).read_text())
-    gains["arm_controller"]["ros__parameters"]["kv"] = [60.0, 60.0]  # wrong length
+    # a value only the node checks (gains are checked by the orchestrator before any start)
+    gains["arm_controller"]["ros__parameters"]["on_start_error"] = "maybe"
     bad = tmp_path / "gains.yaml"
     bad.write_text(yaml.safe_dump(gains))
-    with pytest.raises(orchestrator.RunError, match=r"controller exited with code [1-9].*\n.*kv"):
+    with pytest.raises(orchestrator.RunError, match=r"controller exited with code [1-9].*\n.*on_start_error"):
         _run(tmp_path, short_step, "bad", gains=str(bad))
 
 
