@@ -38,7 +38,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from arm_control.controller import START_POLICIES, Controller, stamp_seconds
 from arm_control.laws import LAWS, MODES, GainError, sampled_pd_bounds, validate_gains
 from arm_control.reference import JointTrajectory, TrajectoryError
-from arm_motion.nodeutil import ReasonLog, StartupError, declare, init, load_robot
+from arm_motion.nodeutil import ReasonLog, StartupError, declare, load_robot, run_node
 
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # Publisher history: a reliable writer keeping only the last sample drops what a slower
@@ -93,7 +93,7 @@ class ControllerNode:
         self.q = np.zeros(n)
         self.qd = np.zeros(n)
         self.measured = False
-        self.index_cache: dict[tuple, list[int] | str] = {}
+        self.index_cache: dict[tuple, np.ndarray | str] = {}
         self.reject_log = ReasonLog(self.log)
         self.cmd_pub = self.node.create_publisher(Float64MultiArray, "/effort_controller/commands",
                                                   PUBLISHED)
@@ -197,7 +197,7 @@ class ControllerNode:
         self.core = Controller(robot, law, kp, kv, gravity=gravity, wrench=known,
                                start_tolerance=tolerance, on_start_error=on_start)
         # commands and states in ``joints`` order; the core works in the model's order
-        self.out_order = [robot.joint_names.index(x) for x in self.joints]
+        self.out_order = np.array([robot.joint_names.index(x) for x in self.joints], dtype=np.intp)
         self.log.info(f"{law} on {robot.name} ({robot.source}), joints {self.joints}")
         self._check_sampling(law, np.asarray(kv, dtype=float))
 
@@ -250,7 +250,7 @@ class ControllerNode:
         return SetParametersResult(successful=True)
 
     # -- messages -------------------------------------------------------------
-    def _state_order(self, names) -> list[int] | str:
+    def _state_order(self, names) -> np.ndarray | str:
         """Indices that put a JointState's arrays in the model's order, or the rejection reason."""
         key = tuple(names)
         cached = self.index_cache.get(key)
@@ -267,7 +267,7 @@ class ControllerNode:
             result = f"name: missing joint {[x for x in model if x not in key][0]!r}, " \
                      f"expected {model}"
         else:
-            result = [key.index(x) for x in model]
+            result = np.array([key.index(x) for x in model], dtype=np.intp)
         if len(self.index_cache) < 64:
             self.index_cache[key] = result
         return result
@@ -285,12 +285,13 @@ class ControllerNode:
                                       f"name), got {len(msg.position)} and {len(msg.velocity)}")
         q = np.asarray(msg.position)[order]
         qd = np.asarray(msg.velocity)[order]
-        for label, values in (("position", q), ("velocity", qd)):
-            finite = np.isfinite(values)
-            if not finite.all():
-                i = int(np.argmin(finite))
-                return self._reject_state(f"{label} of {self.core.joint_names[i]}: expected a "
-                                          f"finite value, got {float(values[i])!r}")
+        if not (all(map(math.isfinite, msg.position)) and all(map(math.isfinite, msg.velocity))):
+            for label, values in (("position", q), ("velocity", qd)):
+                finite = np.isfinite(values)
+                if not finite.all():
+                    i = int(np.argmin(finite))
+                    return self._reject_state(f"{label} of {self.core.joint_names[i]}: expected "
+                                              f"a finite value, got {float(values[i])!r}")
         self.q, self.qd, self.measured = q, qd, True
         self.state_at = time.monotonic()
         if self.states_lost:
@@ -380,20 +381,8 @@ class ControllerNode:
 
 
 def main(args=None) -> int:
-    context, stop = init(args)
-    code = 0
-    controller = None
-    try:
-        controller = ControllerNode(context, stop)
-        code = controller.run()
-    except StartupError as error:
-        rclpy.logging.get_logger("arm_controller").fatal(str(error))
-        code = 2
-    finally:
-        if controller is not None:
-            controller.destroy()
-        context.try_shutdown()
-    return code
+    """Console script: 0 when done or signalled, 2 on a start-up error (see run_node)."""
+    return run_node("arm_controller", ControllerNode, args)
 
 
 if __name__ == "__main__":

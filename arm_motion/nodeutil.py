@@ -4,10 +4,12 @@ Only the node modules import this (it imports rclpy).
 """
 from __future__ import annotations
 
+import math
 import signal
 import sys
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException
@@ -42,6 +44,25 @@ def init(args=None):
     rclpy.init(args=args if args is not None else sys.argv, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
     return context, StopFlag()
+
+
+def run_node(name: str, make, args=None) -> int:
+    """Build a node with ``make(context, stop)`` and return its ``run()`` exit code: 2 (one
+    fatal line naming the parameter) on a StartupError; ``destroy()`` and shutdown always."""
+    context, stop = init(args)
+    node = None
+    code = 0
+    try:
+        node = make(context, stop)
+        code = node.run()
+    except StartupError as error:
+        rclpy.logging.get_logger(name).fatal(str(error))
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy()
+        context.try_shutdown()
+    return code
 
 
 _EMPTY_TYPES = {"double": Parameter.Type.DOUBLE_ARRAY, "string": Parameter.Type.STRING_ARRAY}
@@ -107,3 +128,39 @@ class ReasonLog:
 
 def float_list(value) -> list[float]:
     return [float(x) for x in value]
+
+
+class LatencyRecord:
+    """Latencies (s in, us out) counted in 1 us bins up to ``limit_us``, with the exact maximum.
+
+    Fixed memory: a realtime run of any length at 1 kHz must not grow the process (a list of
+    floats grows by ~32 MB an hour). Percentiles are exact to the bin: the upper edge of the
+    bin that holds the rank, never above the maximum.
+    """
+
+    def __init__(self, limit_us: int = 100_000):
+        self.limit = int(limit_us)
+        self.clear()
+
+    def clear(self) -> None:
+        self.counts = np.zeros(self.limit + 1, dtype=np.int64)  # pages touched only when used
+        self.count = 0
+        self.max_us = 0.0
+
+    def add(self, seconds: float) -> None:
+        us = seconds * 1e6
+        if us > self.max_us:
+            self.max_us = us
+        i = int(us)
+        self.counts[i if i < self.limit else self.limit] += 1
+        self.count += 1
+
+    def percentile(self, p: float) -> float:
+        """The p-th percentile (0 < p <= 100) in us; nan when nothing was recorded."""
+        if not self.count:
+            return float("nan")
+        if p >= 100.0:
+            return self.max_us
+        rank = max(1, math.ceil(p / 100.0 * self.count))
+        i = int(np.searchsorted(np.cumsum(self.counts), rank))
+        return min(float(i + 1), self.max_us)

@@ -31,7 +31,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from arm_motion.nodeutil import ReasonLog, StartupError, declare, float_list, init, load_robot
+from arm_motion.nodeutil import (LatencyRecord, ReasonLog, StartupError, declare, float_list,
+                                 load_robot, run_node)
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
 from arm_sim.integrate import INTEGRATORS
 from arm_sim.plant import Plant, PlantDivergence
@@ -83,7 +84,7 @@ class Simulator:
         self.reject_log = ReasonLog(self.log)
         self.answered = True
         self.published_at = 0.0
-        self.latencies = None  # list of s in realtime mode
+        self.latencies = None  # LatencyRecord in realtime mode
         self.diverged = None
         self.js_pub = self.node.create_publisher(JointState, "/joint_states", PUBLISHED)
         self.clock_pub = self.node.create_publisher(Clock, "/clock", CLOCK_QOS)
@@ -182,20 +183,20 @@ class Simulator:
             self._reject(f"data: expected {n} torques (N m) in the order {self.names}, "
                          f"got {len(data)} values")
             return
-        values = np.asarray(data, dtype=float)
-        if not np.isfinite(values).all():
+        if not all(map(math.isfinite, data)):
+            values = np.asarray(data, dtype=float)
             i = int(np.argmin(np.isfinite(values)))
             self._reject(f"data[{i}] ({self.names[i]}): expected a finite torque, "
                          f"got {float(values[i])!r}")
             return
-        self.received[:] = values
+        self.received[:] = data
         self.received_at = time.perf_counter()
         self.fresh = True
         self.ever_commanded = True
         if not self.answered:  # the first command after a publish is its answer
             self.answered = True
             if self.latencies is not None:
-                self.latencies.append(self.received_at - self.published_at)
+                self.latencies.add(self.received_at - self.published_at)
 
     def _reject(self, reason: str):
         self.rejected += 1
@@ -232,7 +233,7 @@ class Simulator:
 
     # -- loops ----------------------------------------------------------------
     def run(self) -> int:
-        self.latencies = [] if self.mode == "realtime" else None
+        self.latencies = LatencyRecord() if self.mode == "realtime" else None
         self.late = self.overruns = self.stale = self.timeouts = 0
         self.wall_start = time.perf_counter()
         gc.collect()
@@ -384,14 +385,15 @@ class Simulator:
     def _write_stats(self):
         if not self.stats_file:
             return
-        latencies = np.asarray(self.latencies or []) * 1e6
+        latencies = self.latencies
+        answers = latencies.count if latencies is not None else 0
         stats = {"mode": self.mode, "steps": self.plant.k,
                  "wall_s": time.perf_counter() - self.wall_start,
                  "timeouts": self.timeouts, "late": self.late, "overruns": self.overruns,
                  "stale": self.stale, "rejected": self.rejected, "diverged": self.diverged,
-                 "answers": int(latencies.size)}
-        if latencies.size:
-            stats.update({f"latency_{k}_us": float(np.percentile(latencies, p))
+                 "answers": answers}
+        if answers:
+            stats.update({f"latency_{k}_us": latencies.percentile(p)
                           for k, p in (("p50", 50), ("p99", 99), ("max", 100))})
         with open(self.stats_file, "w") as handle:
             json.dump(stats, handle, indent=1)
@@ -405,20 +407,8 @@ class Simulator:
 
 
 def main(args=None) -> int:
-    context, stop = init(args)
-    code = 0
-    simulator = None
-    try:
-        simulator = Simulator(context, stop)
-        code = simulator.run()
-    except StartupError as error:
-        rclpy.logging.get_logger("arm_simulator").fatal(str(error))
-        code = 2
-    finally:
-        if simulator is not None:
-            simulator.destroy()
-        context.try_shutdown()
-    return code
+    """Console script: 0 when done or signalled, 2 on a start-up error (see run_node)."""
+    return run_node("arm_simulator", Simulator, args)
 
 
 if __name__ == "__main__":
