@@ -6,6 +6,7 @@ still served (checked against the law or the plant evaluated here).
 Examples are derandomized (the same ones every run) and few, so the suite stays fast.
 """
 import math
+import time
 
 import numpy as np
 import pytest
@@ -73,6 +74,13 @@ class Controller:
         self.trajectories.publish(probe.trajectory([0.0], [P]))
         assert probe.spin_until(lambda: "trajectory accepted" in log_text(self.proc), 10.0)
         self.t_ms = 0
+        # discovery is two-way: the controller answers once it sees the probe's readers;
+        # until then a state is not answered (a lockstep simulator would re-send it)
+        deadline = time.monotonic() + START_TIMEOUT
+        while not self.outputs:
+            assert time.monotonic() < deadline, self.proc.log_tail()
+            self.states.publish(probe.joint_state(self.stamp(), P, np.zeros(6)))
+            probe.spin_until(lambda: self.outputs, 0.2)
 
     def stamp(self):
         self.t_ms += 1
@@ -96,18 +104,18 @@ class Controller:
 def _joint_state_reason(names, q, qd):
     """Why the controller must reject a JointState (None: it is valid), stated independently."""
     if len(set(names)) != len(names):
-        return "name: duplicated joint"
+        return "/joint_states rejected: name: duplicated joint"
     if any(x not in NAMES for x in names):
-        return "name: unknown joint"
+        return "/joint_states rejected: name: unknown joint"
     if set(names) != set(NAMES):
-        return "name: missing joint"
+        return "/joint_states rejected: name: missing joint"
     if len(q) != 6 or len(qd) != 6:
-        return "position/velocity: expected 6 values each"
+        return "/joint_states rejected: position/velocity: expected 6 values each"
     order = [names.index(x) for x in NAMES]
     for label, values in (("position", q), ("velocity", qd)):
         for joint, i in zip(NAMES, order):
             if not math.isfinite(values[i]):
-                return f"{label} of {joint}: expected a finite value"
+                return f"/joint_states rejected: {label} of {joint}: expected a finite value"
     return None
 
 
@@ -135,27 +143,32 @@ def test_controller_joint_states_fuzzed(launch, probe, limited_robot):
     def check(example):
         names, q, qd = example
         t_bad = ctl.stamp()
-        ctl.states.publish(probe.joint_state(t_bad, q, qd, names))
-        out, q_ok, qd_ok = ctl.serve(robot)          # valid traffic right after is served
-        np.testing.assert_allclose(out.effort, _law(robot, q_ok, qd_ok), rtol=1e-12, atol=1e-12)
         reason = _joint_state_reason(names, q, qd)
-        if reason is not None:
-            assert not ctl.answered(t_bad), (reason, example)
-            assert ctl.proc.wait_for_log(f"/joint_states rejected: {reason}", 5.0), \
-                (reason, ctl.proc.log_tail())
-            counts["rejected"] += 1
-            return
-        with np.errstate(all="ignore"):
-            expected = _law(robot, np.array([q[names.index(x)] for x in NAMES]),
-                            np.array([qd[names.index(x)] for x in NAMES]))
-        if np.isfinite(expected).all():
-            assert ctl.answered(t_bad), example
+        expected = None
+        if reason is None:
+            with np.errstate(all="ignore"):
+                expected = _law(robot, np.array([q[names.index(x)] for x in NAMES]),
+                                np.array([qd[names.index(x)] for x in NAMES]))
+            if not np.isfinite(expected).all():
+                reason, expected = "computed torque is not finite", None
+        ctl.states.publish(probe.joint_state(t_bad, q, qd, names))
+        # the subscription keeps only the newest state (depth 1): this one must be taken
+        # before the next is sent. Answered, or rejected with a new reason: awaited; a reason
+        # logged already is logged at most once a second, so that one gets a short gap.
+        if expected is not None:
+            assert probe.spin_until(lambda: ctl.answered(t_bad), 10.0), example
             np.testing.assert_allclose(ctl.answered(t_bad)[-1].effort, expected, rtol=1e-12)
             counts["answered"] += 1
         else:
-            assert not ctl.answered(t_bad), example
-            assert ctl.proc.wait_for_log("computed torque is not finite", 5.0)
-            counts["not finite"] += 1
+            if reason in log_text(ctl.proc):
+                probe.spin_for(0.05)
+            else:
+                assert ctl.proc.wait_for_log(reason, 5.0), (reason, ctl.proc.log_tail())
+            assert not ctl.answered(t_bad), (reason, example)
+            counts["not finite" if "not finite" in reason else "rejected"] += 1
+        out, q_ok, qd_ok = ctl.serve(robot)          # valid traffic right after is served
+        np.testing.assert_allclose(out.effort, _law(robot, q_ok, qd_ok), rtol=1e-12, atol=1e-12)
+        assert not ctl.answered(t_bad) or expected is not None
 
     check()
     probe.spin_for(0.2)
