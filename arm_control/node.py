@@ -17,6 +17,8 @@ changed at run time through the parameter service; they are validated first.
 Commands only ever answer states: when no valid state comes for ``state_timeout`` wall s
 (the simulator died) the controller logs once that it has stopped commanding, and once
 again when states come back (a restarted simulator is answered from its first state).
+A torque beyond a joint's effort limit is clipped to it, and the saturation is logged (at most
+once a second, with a running count).
 """
 from __future__ import annotations
 
@@ -113,6 +115,10 @@ class ControllerNode:
         self.executor.add_node(self.node)
         self.last_stamp = None  # (sec, nanosec) of the last state answered
         self.readers_ready = False
+        # saturation at the effort limits is reported (at most once a second) and counted
+        self.limited = bool(np.isfinite(self.core.effort_limits).any())
+        self.saturated = 0
+        self.saturation_logged = -math.inf
         self.state_at = None      # time.monotonic() of the newest valid state
         self.states_lost = False  # state_timeout passed without a valid state (logged once)
 
@@ -324,6 +330,8 @@ class ControllerNode:
             self.reject_log(f"computed torque is not finite ({tau.tolist()}); nothing "
                             f"published (check the model and gains)")
             return
+        if self.limited and (tau != out.tau_raw).any():
+            self._report_saturation(out.tau_raw)
         order_out = self.out_order
         self.cmd_msg.data = tau[order_out].tolist()
         self.cmd_pub.publish(self.cmd_msg)
@@ -339,6 +347,19 @@ class ControllerNode:
             output.effort = self.cmd_msg.data
             for pub, m_ in zip(self.state_pubs, self.state_msgs):
                 pub.publish(m_)
+
+    def _report_saturation(self, tau_raw: np.ndarray) -> None:
+        """The law asked more than an effort limit: the command is clipped, tracking suffers."""
+        self.saturated += 1
+        now = time.monotonic()
+        if now - self.saturation_logged < 1.0:
+            return
+        self.saturation_logged = now
+        limits = self.core.effort_limits
+        i = int(np.argmax(np.abs(tau_raw) - limits))
+        self.log.warning(f"torque saturated: {self.core.joint_names[i]} at its effort limit "
+                         f"{limits[i]:g} N m (the law asked {tau_raw[i]:.6g} N m); "
+                         f"{self.saturated} saturated commands so far")
 
     def _on_trajectory(self, msg):
         try:
