@@ -168,7 +168,8 @@ def prepare(options: RunOptions) -> Prepared:
     parameters = {section: dict(gains.get(section, {})) for section in NODE_SECTIONS}
     parameters["arm_planner"].update(
         scenario_file=str(scenario_path), spline=options.spline, points_per_segment=points,
-        robot_description_file=str(controller_path), start_delay=0.0)
+        robot_description_file=str(controller_path), start_delay=0.0,
+        wait_for_subscribers=2)  # the controller and the recorder
     parameters["arm_controller"].update(
         control_law=options.controller, robot_description_file=str(controller_path),
         wait_for_trajectory=True, rate_hz=rate, loop_mode=options.mode,

@@ -12,6 +12,9 @@ Parameters
   start_delay (double, s)        sim time of the initial trajectory's time zero (its stamp)
   replan_lead (double, s)        a replan starts this long after the /joint_states stamp it uses
   state_timeout (double, s)      a replan waits this long for a /joint_states message
+  wait_for_subscribers (int)     publish the scenario only once the trajectory has this many
+                                 matched readers (0 = at once; a run sets 2: the controller and
+                                 the recorder; the planned path waits for all but the controller)
 
 Topics
   publishes /arm_controller/joint_trajectory (trajectory_msgs/JointTrajectory, reliable,
@@ -81,6 +84,7 @@ PARAMETERS = (  # name, default (its type is the expected one), description
     ("start_delay", 0.0, "s, sim time of the initial trajectory's time zero"),
     ("replan_lead", 0.1, "s, a replan starts this long after the latest /joint_states stamp"),
     ("state_timeout", 1.0, "s, a replan waits this long for /joint_states, then is rejected"),
+    ("wait_for_subscribers", 0, "publish the scenario once the trajectory has this many readers"),
 )
 
 
@@ -224,6 +228,10 @@ class PlannerNode(Node):
             raise StartupError(f"parameter state_timeout: expected a time > 0 s, "
                                f"got {value['state_timeout']!r}")
         self.state_timeout = value["state_timeout"]
+        if value["wait_for_subscribers"] < 0:
+            raise StartupError(f"parameter wait_for_subscribers: expected an integer >= 0, "
+                               f"got {value['wait_for_subscribers']}")
+        self.wait_for_subscribers = value["wait_for_subscribers"]
         self.spline = value["spline"]
         self.points_per_segment = value["points_per_segment"]
         self.start_delay = value["start_delay"]
@@ -243,6 +251,20 @@ class PlannerNode(Node):
             result = make_plan(self.scenario, self.robot, self.spline, self.points_per_segment)
         except PlanningError as exc:
             raise StartupError(f"scenario cannot be planned: {exc}") from None
+        # latched, but a reader discovered after this node has gone would miss it: publish
+        # once every reader is matched (a run's recorder), checked every 20 ms
+        self.ready_timer = None
+        if not self._publish_when_matched(result):
+            self.ready_timer = self.create_timer(0.02, lambda: self._publish_when_matched(result))
+
+    def _publish_when_matched(self, result) -> bool:
+        readers = self.wait_for_subscribers
+        if (self.trajectory_pub.get_subscription_count() < readers
+                or self.path_pub.get_subscription_count() < readers - 1):
+            return False
+        if self.ready_timer is not None:
+            self.destroy_timer(self.ready_timer)
+            self.ready_timer = None
         self._publish(result.trajectory, self.start_delay)
         scaled = f", slowed {result.time_scale:.4g}x to fit the limits" \
             if result.time_scale > 1.0 else ""
@@ -250,6 +272,7 @@ class PlannerNode(Node):
             f"published scenario '{self.scenario.name}' ({self.scenario.kind}): "
             f"{len(result.trajectory.times)} points, {self.spline} spline, "
             f"{result.trajectory.duration:.6g} s, stamp {self.start_delay:.6g} s{scaled}")
+        return True
 
     # -- run time -----------------------------------------------------------
     def _on_path(self, msg: PathMsg):
