@@ -35,6 +35,7 @@ class JointTrajectory:
     velocities: np.ndarray | None = None
     accelerations: np.ndarray | None = None
     _coefficients: np.ndarray = field(init=False, repr=False)
+    _stacked: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         names = tuple(self.joint_names)
@@ -81,9 +82,10 @@ class JointTrajectory:
         setattr_(self, "times", times)
         for label, value in arrays.items():
             setattr_(self, label, value)
-        setattr_(self, "_coefficients", _segment_coefficients(times, arrays["positions"],
-                                                              arrays["velocities"],
-                                                              arrays["accelerations"]))
+        coefficients = _segment_coefficients(times, arrays["positions"], arrays["velocities"],
+                                             arrays["accelerations"])
+        setattr_(self, "_coefficients", coefficients)
+        setattr_(self, "_stacked", _stack_derivatives(coefficients))
 
     @property
     def duration(self) -> float:
@@ -100,16 +102,30 @@ class JointTrajectory:
             # t over [t, t + T), so at the knot itself the right-hand limit (at rest) is meant
             return self._hold(-1)
         k = min(int(np.searchsorted(times, t, side="right")) - 1, len(times) - 2)
-        c = self._coefficients[k]
         s = t - times[k]
-        q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-        qd = c[1] + s * (2 * c[2] + s * (3 * c[3] + s * (4 * c[4] + s * 5 * c[5])))
-        qdd = 2 * c[2] + s * (6 * c[3] + s * (12 * c[4] + s * 20 * c[5]))
-        return q, qd, qdd
+        # one product of the powers of s with the segment's [q | qd | qdd] coefficients
+        # (see _stack_derivatives): ~2 us, against ~20 us for three Horner schemes on arrays
+        s2 = s * s
+        values = np.array((1.0, s, s2, s2 * s, s2 * s2, s2 * s2 * s)) @ self._stacked[k]
+        n = len(self.joint_names)
+        return values[:n], values[n:2 * n], values[2 * n:]
 
     def _hold(self, index: int):
         n = len(self.joint_names)
         return self.positions[index].copy(), np.zeros(n), np.zeros(n)
+
+
+def _stack_derivatives(coefficients: np.ndarray) -> np.ndarray:
+    """(m-1, 6, 3n): per segment, the coefficients of q, qd and qdd side by side, row j
+    multiplying s^j: q = sum c_j s^j, qd = sum (j+1) c_(j+1) s^j,
+    qdd = sum (j+1)(j+2) c_(j+2) s^j."""
+    segments, order, n = coefficients.shape
+    out = np.zeros((segments, order, 3 * n))
+    j = np.arange(order, dtype=float)[:, None]
+    out[:, :, :n] = coefficients
+    out[:, :-1, n:2 * n] = (j[:-1] + 1) * coefficients[:, 1:]
+    out[:, :-2, 2 * n:] = (j[:-2] + 1) * (j[:-2] + 2) * coefficients[:, 2:]
+    return out
 
 
 def _segment_coefficients(times, positions, velocities, accelerations) -> np.ndarray:
