@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -31,6 +32,12 @@ def line(label: str, value: float, unit: str, target: float, better: str) -> Non
     ok = ratio >= 1.0 if better == "higher" else ratio <= 1.0
     print(f"{label:<48} {value:>12,.1f} {unit:<9} target {'>=' if better == 'higher' else '<='} "
           f"{target:,.4g} {unit:<9} ratio {ratio:5.2f}  {'ok' if ok else 'MISSED'}")
+
+
+def load(label: str) -> None:
+    """The machine's load average: every figure here is wall-clock on shared cores."""
+    one, five, fifteen = os.getloadavg()
+    print(f"{'load average (1/5/15 min), ' + label:<48} {one:>12.2f} {five:.2f} {fifteen:.2f}")
 
 
 def in_process(robot: Robot, seconds: float) -> None:
@@ -187,12 +194,15 @@ def main(argv=None) -> int:
     if args.pong:
         return _pong(args.pong)
     robot = Robot.default()
+    load("at the start")
     in_process(robot, args.inprocess_seconds)
     controller_compute(robot)
     with tempfile.TemporaryDirectory() as tmp:
         ping_pong(Path(tmp))
         lockstep_dds(Path(tmp), args.lockstep_seconds)
+        load("after lockstep")
         realtime_dds(Path(tmp), args.realtime_seconds)
+    load("at the end")
     return 0
 
 

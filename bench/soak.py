@@ -181,8 +181,9 @@ def report(code, stats_path: Path, samples: dict, bag: Path, steps: int, rate: f
 
     stats = json.loads(stats_path.read_text())
     print(f"load average at the end (1/5/15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
-    print(f"simulator exit {code}, steps {stats['steps']} of {steps}, wall {stats['wall_s']:.1f} s, "
-          f"diverged {stats['diverged']}  {verdict(code == 0 and not stats['diverged'])}")
+    print(f"simulator exit {code}, steps {stats['steps']} of {steps}, "
+          f"wall {stats['wall_s']:.1f} s, diverged {stats['diverged']}  "
+          f"{verdict(code == 0 and not stats['diverged'])}")
     done = max(stats["steps"], 1)
     print(f"overruns {stats['overruns']} ({100.0 * stats['overruns'] / done:.3f} %), "
           f"late {stats['late']} ({100.0 * stats['late'] / done:.3f} %, target <= 0.1 %  "
