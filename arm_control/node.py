@@ -335,7 +335,9 @@ class ControllerNode:
         order_out = self.out_order
         self.cmd_msg.data = tau[order_out].tolist()
         self.cmd_pub.publish(self.cmd_msg)
-        if self.publish_state:
+        # a topic nobody reads is not built (~20 us a cycle without a recorder): DDS would
+        # send it to no one, and a reader matched later never gets old samples (volatile)
+        if self.publish_state and any(pub.get_subscription_count() for pub in self.state_pubs):
             ref, err, output = self.state_msgs
             for m_ in self.state_msgs:
                 m_.header.stamp = stamp
