@@ -46,6 +46,11 @@ def init(args=None):
     return context, StopFlag()
 
 
+def parameter_files(args) -> list[str]:
+    """The ``--params-file`` arguments of a ROS command line, in order."""
+    return [args[i + 1] for i, arg in enumerate(args[:-1]) if arg == "--params-file"]
+
+
 def run_node(name: str, make, args=None) -> int:
     """Build a node with ``make(context, stop)`` and return its ``run()`` exit code: 2 (one
     fatal line naming the parameter) on a StartupError; ``destroy()`` and shutdown always."""
@@ -56,7 +61,9 @@ def run_node(name: str, make, args=None) -> int:
         node = make(context, stop)
         code = node.run()
     except StartupError as error:
-        rclpy.logging.get_logger(name).fatal(str(error))
+        files = parameter_files(sys.argv if args is None else args)
+        where = f" (parameters from {', '.join(files)})" if files else ""
+        rclpy.logging.get_logger(name).fatal(f"{error}{where}")
         code = 2
     finally:
         if node is not None:

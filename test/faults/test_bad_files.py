@@ -154,8 +154,6 @@ def test_nodes_name_file_key_and_expected_value(bad_files, launch):
         assert all(text in errors[0] for text in texts), (proc.name, texts, errors[0])
 
 
-@pytest.mark.xfail(strict=True, reason="a node's parameter error names the parameter but not "
-                   "the --params-file it came from (arm_motion/nodeutil.py: to be added)")
 @pytest.mark.timeout(60)
 def test_a_node_names_the_parameter_file_of_a_bad_value(bad_files, launch):
     proc = launch("controller", params_file=bad_files["gains_wrong_length"])
