@@ -141,7 +141,7 @@ def test_nodes_name_file_key_and_expected_value(bad_files, launch):
     for name, exe in (("gains_wrong_length", "controller"), ("gains_negative", "controller"),
                       ("gains_wrong_type", "simulator")):
         _, _, expected, parameter = GAINS[name]
-        cases.append((exe, None, bad_files[name], (f"{parameter}: {expected}",)))
+        cases.append((exe, None, bad_files[name], (f"{name}.yaml", f"{parameter}: {expected}")))
     procs = [(launch(exe, parameters=parameters, params_file=params, name=f"{exe}_{i}"), texts)
              for i, (exe, parameters, params, texts) in enumerate(cases)]
     for proc, texts in procs:
