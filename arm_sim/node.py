@@ -215,8 +215,9 @@ class Simulator:
         self.answered = False
         self.published_at = time.perf_counter()
         self.js_pub.publish(self.state_msg)
-        self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = sec, nanosec
-        self.clock_pub.publish(self.clock_msg)
+        if self.clock_pub.get_subscription_count():  # unread, it would reach no one
+            self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = sec, nanosec
+            self.clock_pub.publish(self.clock_msg)
 
     def _matched(self) -> bool:
         """Someone reads the states and someone publishes commands (discovery is done)."""
