@@ -224,6 +224,20 @@ def _bias(params, q, qd, wrench, rot, pos, work, out):
 
 
 @njit(cache=True)
+def _point_jacobian(poses, count, point, out):
+    """Linear-velocity Jacobian columns z_j x (point - O_j) of a point moved by the first
+    ``count`` joints, into out[:3, :count] (base frame)."""
+    for j in range(count):
+        z = poses[j, :3, 2]
+        dx = point[0] - poses[j, 0, 3]
+        dy = point[1] - poses[j, 1, 3]
+        dz = point[2] - poses[j, 2, 3]
+        out[0, j] = z[1] * dz - z[2] * dy
+        out[1, j] = z[2] * dx - z[0] * dz
+        out[2, j] = z[0] * dy - z[1] * dx
+
+
+@njit(cache=True)
 def _inertia_from_frames(params, poses, out):
     """B(q) = sum over lumped links of m Jp^T Jp + Jo^T (R I R^T) Jo, plus for each rotor
     I_m u u^T with u_j = z_k . z_j (j < k) and u_k = k_r (eq. 18 with axial rotors)."""
@@ -248,17 +262,9 @@ def _inertia_from_frames(params, poses, out):
         for r in range(3):
             for c in range(3):
                 world[r, c] = tmp[r, 0] * pose[c, 0] + tmp[r, 1] * pose[c, 1] + tmp[r, 2] * pose[c, 2]
+        _point_jacobian(poses, i + 1, centre, jp)
         for j in range(i + 1):
-            z = poses[j, :3, 2]
-            dx = centre[0] - poses[j, 0, 3]
-            dy = centre[1] - poses[j, 1, 3]
-            dz = centre[2] - poses[j, 2, 3]
-            jp[0, j] = z[1] * dz - z[2] * dy
-            jp[1, j] = z[2] * dx - z[0] * dz
-            jp[2, j] = z[0] * dy - z[1] * dx
-            jo[0, j] = z[0]
-            jo[1, j] = z[1]
-            jo[2, j] = z[2]
+            jo[:, j] = poses[j, :3, 2]
         m = mass[i]
         for a in range(i + 1):
             iw0 = world[0, 0] * jo[0, a] + world[0, 1] * jo[1, a] + world[0, 2] * jo[2, a]
@@ -391,16 +397,9 @@ def jacobian(params, q):
     n = q.shape[0]
     poses = frames(params, q)
     out = np.empty((6, n))
-    tip = poses[n, :3, 3]
+    _point_jacobian(poses, n, poses[n, :3, 3], out)
     for j in range(n):
-        z = poses[j, :3, 2]
-        d = tip - poses[j, :3, 3]
-        out[0, j] = z[1] * d[2] - z[2] * d[1]
-        out[1, j] = z[2] * d[0] - z[0] * d[2]
-        out[2, j] = z[0] * d[1] - z[1] * d[0]
-        out[3, j] = z[0]
-        out[4, j] = z[1]
-        out[5, j] = z[2]
+        out[3:, j] = poses[j, :3, 2]
     return out
 
 
@@ -415,14 +414,7 @@ def _wrist_centre_jacobian(params, q_arm, centre, jac):
     d4 = params[4 * 3 + 2]
     for r in range(3):
         centre[r] = poses[3, r, 3] + d4 * poses[3, r, 2]
-    for j in range(3):
-        z = poses[j, :3, 2]
-        dx = centre[0] - poses[j, 0, 3]
-        dy = centre[1] - poses[j, 1, 3]
-        dz = centre[2] - poses[j, 2, 3]
-        jac[0, j] = z[1] * dz - z[2] * dy
-        jac[1, j] = z[2] * dx - z[0] * dz
-        jac[2, j] = z[0] * dy - z[1] * dx
+    _point_jacobian(poses, 3, centre, jac)
 
 
 @njit(cache=True)
@@ -493,9 +485,9 @@ def inertia_derivative(params, q):
     world = np.empty((3, 3))
     for i in range(n):
         pose = poses[i + 1]
-        rotation = pose[:3, :3]
-        centre = pose[:3, 3] + rotation @ com[i]
-        world[:, :] = rotation @ inertia[i] @ rotation.T
+        rotation = np.ascontiguousarray(pose[:3, :3])  # numba's @ wants contiguous operands
+        centre = pose[:3, 3] + rotation @ np.ascontiguousarray(com[i])
+        world[:, :] = rotation @ np.ascontiguousarray(inertia[i]) @ np.ascontiguousarray(rotation.T)
         jp[:, :] = 0.0
         jo[:, :] = 0.0
         for j in range(i + 1):
@@ -525,16 +517,16 @@ def inertia_derivative(params, q):
     u_vec = np.zeros(n)
     du = np.zeros(n)
     for k in range(n):  # rotor k on frame k: B += I_m u u^T, u_j = z_k . z_j (j < k), u_k = k_r
-        axis = poses[k, :3, 2]
+        axis = np.ascontiguousarray(poses[k, :3, 2])
         u_vec[:] = 0.0
         for j in range(k):
-            u_vec[j] = axis @ poses[j, :3, 2]
+            u_vec[j] = np.sum(axis * poses[j, :3, 2])
         u_vec[k] = ratio[k]
         for m in range(k):  # q_{m+1} turns frame k but, of the z_j, only those with j > m
             du[:] = 0.0
             turned = _cross3(poses[m, :3, 2], axis)
             for j in range(m + 1):
-                du[j] = turned @ poses[j, :3, 2]
+                du[j] = np.sum(turned * poses[j, :3, 2])
             out[m] += rotor[k] * (np.outer(du, u_vec) + np.outer(u_vec, du))
     return out
 
