@@ -129,18 +129,24 @@ def _recorded(bag_path, messages):
     return out
 
 
-@pytest.mark.timeout(60)
-def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
+def _recording(launch, ros_context, tmp_path):
+    """A probe publishing every suite topic and a recorder matched to it; the latched messages
+    go out before the recorder exists, so transient local must deliver them."""
     node = rclpy.create_node("probe", context=ros_context)
     messages = _messages()
     publishers = {topic: _publisher(node, topic) for topic in messages}
-    # Latched messages go out before the recorder exists: transient local must deliver them.
     for topic in LATCHED_TOPICS:
         publishers[topic].publish(messages[topic][0])
     bag_path = tmp_path / "bag"
     recorder = launch("recorder", parameters={"output": str(bag_path), "flush_period": 0.2})
     assert recorder.wait_for_log("recording 9 topics", 20.0), recorder.log_tail()
     _wait_matched(publishers)
+    return node, messages, publishers, bag_path, recorder
+
+
+@pytest.mark.timeout(60)
+def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
+    node, messages, publishers, bag_path, recorder = _recording(launch, ros_context, tmp_path)
     _publish_volatile(publishers, messages)
     time.sleep(1.0)  # delivery to the recorder's queue
     recorder.signal(signal.SIGINT)
@@ -185,15 +191,7 @@ def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
 
 @pytest.mark.timeout(60)
 def test_recorder_killed_keeps_everything_flushed(launch, ros_context, tmp_path):
-    node = rclpy.create_node("probe", context=ros_context)
-    messages = _messages()
-    publishers = {topic: _publisher(node, topic) for topic in messages}
-    for topic in LATCHED_TOPICS:
-        publishers[topic].publish(messages[topic][0])
-    bag_path = tmp_path / "bag"
-    recorder = launch("recorder", parameters={"output": str(bag_path), "flush_period": 0.2})
-    assert recorder.wait_for_log("recording 9 topics", 20.0), recorder.log_tail()
-    _wait_matched(publishers)
+    node, messages, publishers, bag_path, recorder = _recording(launch, ros_context, tmp_path)
     first = slice(0, 10)
     _publish_volatile(publishers, messages, first)
     time.sleep(1.5)  # several flush periods: all of the first batch is in the file
