@@ -31,7 +31,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "arm-model-demo = arm_model.demo:main",
             "simulator = arm_sim.node:main",
             "controller = arm_control.node:main",
             "planner = arm_planner.node:main",
