@@ -10,14 +10,13 @@ import time
 
 import numpy as np
 import pytest
-import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
+from nodeprobe import (effort_limited_description, LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
                        JointTrajectory, assert_clean_exit, log_text, stamp_ns)
 
-from arm_model import Robot, config_file
+from arm_model import Robot
 
 EFFORT = [150.0, 150.0, 80.0, 20.0, 20.0, 10.0]  # N m, the fuzzed controller's limits
 KP, KV = 900.0, 60.0
@@ -32,11 +31,7 @@ FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
 @pytest.fixture
 def limited_robot(tmp_path):
     """The default arm with effort limits, so saturation is part of every answer."""
-    data = yaml.safe_load(config_file("robot.yaml").read_text())
-    for joint, limit in zip(data["joints"], EFFORT):
-        joint["limits"]["effort"] = limit
-    path = tmp_path / "limited.yaml"
-    path.write_text(yaml.safe_dump(data))
+    path = effort_limited_description(tmp_path, EFFORT)
     return path, Robot.from_yaml(path)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, JointState, JointTrajectory,
+from nodeprobe import (effort_limited_description, LATCHED, NAMES, START_TIMEOUT, JointState, JointTrajectory,
                        assert_clean_exit, log_text, stamp_ns)
 
 from arm_control.reference import JointTrajectory as Reference
@@ -111,12 +111,7 @@ EFFORT = [40.0, 60.0, 30.0, 5.0, 5.0, 2.0]  # N m
 
 @pytest.fixture
 def limited(tmp_path):
-    data = yaml.safe_load(config_file("robot.yaml").read_text())
-    for joint, limit in zip(data["joints"], EFFORT):
-        joint["limits"]["effort"] = limit
-    path = tmp_path / "limited.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
+    return effort_limited_description(tmp_path, EFFORT)
 
 
 @pytest.mark.timeout(90)

@@ -107,3 +107,15 @@ def assert_clean_exit(proc, timeout=10.0):
 
 def log_text(proc) -> str:
     return proc.log_path.read_text(errors="replace")
+
+
+def effort_limited_description(tmp_path, limits):
+    """The default robot description with these effort limits (N m, one per joint), as a file."""
+    import yaml
+    from arm_model import config_file
+    data = yaml.safe_load(config_file("robot.yaml").read_text())
+    for joint, limit in zip(data["joints"], limits, strict=True):
+        joint["limits"]["effort"] = limit
+    path = tmp_path / "limited.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
