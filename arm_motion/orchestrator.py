@@ -20,7 +20,8 @@ import yaml
 
 from arm_model import Robot, config_file
 from arm_model.description import read_yaml
-from arm_motion.processes import NodeProcess, command, fresh_domain_id, ros_environment
+from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_environment,
+                                  share_one_cpu)
 
 CONTROL_LAWS = ("ctc", "pdg")
 SPLINES = ("clamped", "natural")
@@ -280,8 +281,8 @@ def _run_dds(prepared: Prepared) -> Path:
         start("planner")
         start("controller")
         simulator = start("simulator")
-        if options.mode == "lockstep":
-            _share_one_cpu(started)
+        share_one_cpu([started["simulator"], started["controller"]],
+                      [started["recorder"], started["planner"]])
         _supervise(simulator, started, duration, options.progress, domain)
     except _Interrupted as interrupt:
         _shutdown(started)
@@ -294,20 +295,6 @@ def _run_dds(prepared: Prepared) -> Path:
     if failures:
         raise RunError(failures)
     return bag_path
-
-
-def _share_one_cpu(started: dict) -> None:
-    """Lockstep is a ping-pong: on one CPU the simulator and controller wake each other without
-    a cross-CPU wake-up (measured here: 1,190 -> 1,880 steps/s); the others get the rest."""
-    cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2:
-        return
-    loop, rest = {cpus[-1]}, set(cpus[:-1])
-    for name, proc in started.items():
-        try:
-            os.sched_setaffinity(proc.pid, loop if name in ("simulator", "controller") else rest)
-        except OSError:  # the process ended already: its exit is handled by the supervision
-            pass
 
 
 def _check_alive(started: dict, exclude=("simulator",)) -> None:

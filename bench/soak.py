@@ -30,7 +30,7 @@ from pathlib import Path
 
 from arm_motion.orchestrator import RunOptions, prepare, write_parameters
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, release_domain_id,
-                                  ros_environment)
+                                  ros_environment, share_one_cpu)
 
 MEMORY_TARGET_MB = 5.0  # growth over 10 minutes
 WARMUP_S = 30.0  # RSS growth is measured from the first sample after this (start-up done)
@@ -136,6 +136,8 @@ def main(argv=None) -> int:
         started["simulator"] = NodeProcess(
             "simulator", command("simulator", {"duration": seconds, "stats_file": str(stats_path)},
                                  params), env, out / "logs")
+        share_one_cpu([started["simulator"], started["controller"]],
+                      [started["recorder"], started["planner"]])  # as the orchestrator does
         t0 = time.monotonic()
         samples = {name: [] for name in started}
         deadline = t0 + seconds + 300.0  # start-up and a loaded machine
@@ -182,7 +184,7 @@ def report(code, stats_path: Path, samples: dict, bag: Path, steps: int, rate: f
     stats = json.loads(stats_path.read_text())
     print(f"load average at the end (1/5/15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     print(f"simulator exit {code}, steps {stats['steps']} of {steps}, "
-          f"wall {stats['wall_s']:.1f} s, diverged {stats['diverged']}  "
+          f"wall {stats['loop_wall_s']:.1f} s, diverged {stats['diverged']}  "
           f"{verdict(code == 0 and not stats['diverged'])}")
     done = max(stats["steps"], 1)
     print(f"overruns {stats['overruns']} ({100.0 * stats['overruns'] / done:.3f} %), "
