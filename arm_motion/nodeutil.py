@@ -5,6 +5,7 @@ Only the node modules import this (it imports rclpy).
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 from pathlib import Path
@@ -38,8 +39,20 @@ class StopFlag:
         return self.stop
 
 
+PROFILES_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def use_fastdds_profile(environ=os.environ) -> None:
+    """Point Fast DDS at config/fastdds.xml (short writer heartbeats) unless the user gave a
+    profiles file or another RMW is selected."""
+    rmw = environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    if rmw.startswith("rmw_fastrtps") and not any(environ.get(x) for x in PROFILES_VARIABLES):
+        environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(config_file("fastdds.xml"))
+
+
 def init(args=None):
     """rclpy.init with our own signal handlers (rclpy's would raise inside callbacks)."""
+    use_fastdds_profile()
     context = rclpy.context.Context()
     rclpy.init(args=args if args is not None else sys.argv, context=context,
                signal_handler_options=SignalHandlerOptions.NO)

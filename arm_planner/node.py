@@ -52,6 +52,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from arm_model import Robot, config_dir
+from arm_motion.nodeutil import use_fastdds_profile
 from arm_planner.cartesian import CartesianPath
 from arm_planner.errors import PathError, PlanningError, ScenarioError
 from arm_planner.planner import make_plan, plan_from_state
@@ -355,6 +356,7 @@ class PlannerNode(Node):
 
 def main(args=None) -> int:
     """Console script ``planner``: 0 after SIGINT/SIGTERM, 1 on a start-up error."""
+    use_fastdds_profile()
     rclpy.init(args=args)  # installs SIGINT and SIGTERM handlers that end spin()
     node = None
     code = 0

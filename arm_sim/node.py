@@ -236,6 +236,9 @@ class Simulator:
     def run(self) -> int:
         self.latencies = LatencyRecord() if self.mode == "realtime" else None
         self.late = self.overruns = self.stale = self.timeouts = 0
+        self.loop_end = None  # perf_counter() once duration is reached
+        self.drain_s = 0.0    # wall s then spent waiting for the readers' acknowledgements
+        self.drained = None   # whether every reader acknowledged every state within 1 s
         self.wall_start = time.perf_counter()
         gc.collect()
         gc.freeze()  # no collector stalls in the loop (the start-up objects are never freed)
@@ -253,11 +256,15 @@ class Simulator:
 
     def _finished(self) -> bool:
         if self.steps is not None and self.plant.k >= self.steps:
-            # let the last state reach its readers (a recorder) before the writer goes away
-            self.js_pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.loop_end = time.perf_counter()
+            # let the last states reach their readers (a recorder) before the writer goes away;
+            # an idle reader acknowledges only at the writer's next heartbeat
+            self.drained = self.js_pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.drain_s = time.perf_counter() - self.loop_end
             self.log.info(f"duration reached: {self.duration:g} s of sim time in "
-                          f"{time.perf_counter() - self.wall_start:.3f} s wall time "
-                          f"({self.plant.k} steps)")
+                          f"{self.loop_end - self.wall_start:.3f} s wall time "
+                          f"({self.plant.k} steps), then {self.drain_s:.3f} s for the readers' "
+                          f"acknowledgements")
             return True
         return False
 
@@ -388,8 +395,10 @@ class Simulator:
             return
         latencies = self.latencies
         answers = latencies.count if latencies is not None else 0
+        end = self.loop_end if self.loop_end is not None else time.perf_counter()
         stats = {"mode": self.mode, "steps": self.plant.k,
-                 "wall_s": time.perf_counter() - self.wall_start,
+                 "loop_wall_s": end - self.wall_start, "drain_s": self.drain_s,
+                 "drained": self.drained,
                  "timeouts": self.timeouts, "late": self.late, "overruns": self.overruns,
                  "stale": self.stale, "rejected": self.rejected, "diverged": self.diverged,
                  "answers": answers}

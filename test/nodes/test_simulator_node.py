@@ -49,6 +49,9 @@ def test_bad_commands_are_rejected_and_states_stay_finite(launch, probe, tmp_pat
     np.testing.assert_allclose(final.effort, hold, atol=1e-12)
     report = json.loads(stats.read_text())
     assert report["rejected"] == 3 and report["steps"] == 300
+    # the probe acknowledged every state before the simulator let its writer go: within the
+    # 1 s wait only because config/fastdds.xml shortens the writer's heartbeat (default 3 s)
+    assert report["drained"] is True, report
     # /clock carries the sim time of the states: the 5 ms grid from 0 to the duration
     clock_ns = sorted(c.clock.sec * 10 ** 9 + c.clock.nanosec for c in clocks)
     assert len(clock_ns) > 100 and clock_ns[-1] <= 1_500_000_000

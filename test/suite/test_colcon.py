@@ -30,7 +30,7 @@ def test_colcon_build_installs_the_ament_layout(tmp_path):
         assert os.access(prefix / "lib" / "arm_motion" / exe, os.X_OK), exe
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "arm_motion").is_file()
     share = prefix / "share" / "arm_motion"
-    for relative in ("package.xml", "config/robot.yaml", "config/gains.yaml",
+    for relative in ("package.xml", "config/robot.yaml", "config/gains.yaml", "config/fastdds.xml",
                      "config/scenarios/step.yaml", "config/scenarios/pick_place.yaml",
                      "launch/arm.launch.py"):
         assert (share / relative).is_file(), relative
