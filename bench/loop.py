@@ -1,9 +1,12 @@
 """Closed-loop speed: lockstep over DDS (two processes) and in process, controller compute
-time, and realtime lateness and latency at 1 kHz. Prints each figure with its target.
+time, and realtime lateness and latency at 1 kHz. Prints each figure with its target, and
+the references measured in the same run: a trivial DDS ping-pong (the transport's own limit)
+and the machine's own 1 kHz timer lateness (the realtime loop cannot be less late than that).
 
     .venv/bin/python bench/loop.py [--lockstep-seconds 10] [--realtime-seconds 30]
 
-Run on an idle machine: the DDS figures are wall-clock and share the CPU with everything else.
+The simulator and controller run as the orchestrator runs them: on one CPU
+(processes.share_one_cpu). Run on an idle machine: the DDS figures are wall-clock.
 """
 from __future__ import annotations
 
@@ -22,7 +25,8 @@ from arm_control.controller import Controller
 from arm_control.reference import JointTrajectory
 from arm_model import Robot
 from arm_motion.inproc import run_closed_loop
-from arm_motion.processes import NodeProcess, command, fresh_domain_id, ros_environment
+from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_environment,
+                                  share_one_cpu)
 
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
 
@@ -65,7 +69,9 @@ def controller_compute(robot: Robot) -> None:
               f"p99 {np.percentile(samples, 99) * 1e6:,.1f} us")
 
 
-def _pair(tmp: Path, sim_parameters: dict, ctl_parameters: dict, timeout: float) -> dict:
+def _pair(tmp: Path, sim_parameters: dict, ctl_parameters: dict, timeout: float,
+          one_cpu: bool = True) -> dict:
+    """Run simulator + controller to the simulator's end; its stats_file as a dict."""
     domain = fresh_domain_id()
     env = ros_environment(domain)
     stats = tmp / f"stats_{domain}.json"
@@ -73,6 +79,8 @@ def _pair(tmp: Path, sim_parameters: dict, ctl_parameters: dict, timeout: float)
     simulator = NodeProcess("simulator", command("simulator", {**sim_parameters,
                                                                 "stats_file": str(stats)}),
                             env, tmp)
+    if one_cpu:
+        share_one_cpu([simulator, controller], [])
     try:
         code = simulator.wait(timeout)
         if code != 0:
@@ -84,26 +92,60 @@ def _pair(tmp: Path, sim_parameters: dict, ctl_parameters: dict, timeout: float)
 
 
 def lockstep_dds(tmp: Path, seconds: float) -> None:
-    report = _pair(tmp, {"duration": seconds, "mode": "lockstep"},
-                   {"publish_state": True}, 120.0 + 2 * seconds)
-    rate = report["steps"] / report["wall_s"]
+    report = _pair(tmp, {"duration": seconds, "mode": "lockstep"}, {}, 120.0 + 2 * seconds)
+    rate = report["steps"] / report["loop_wall_s"]
     line("lockstep over DDS, CTC + RK4, steps/s", rate, "steps/s", 2000.0, "higher")
     if BASELINE:
-        print(f"{'  lockstep / baseline ping-pong':<48} {rate / BASELINE['rate']:>12.2f}")
-    line(f"  wall time of a {seconds:g} s scenario at 1 kHz", report["wall_s"], "s",
-         seconds / 2.0, "lower")
-    report = _pair(tmp, {"duration": seconds, "mode": "lockstep"},
-                   {"publish_state": False}, 120.0 + 2 * seconds)
-    line("  same, controller publish_state = false", report["steps"] / report["wall_s"],
-         "steps/s", 2000.0, "higher")
+        print(f"{'  lockstep / baseline ping-pong on one CPU':<48} "
+              f"{rate / BASELINE['one CPU']:>12.2f}")
+    line(f"  wall time of a {seconds:g} s scenario at 1 kHz", report["loop_wall_s"]
+         + report["drain_s"], "s", seconds / 2.0, "lower")
+    print(f"{'    of which waiting for the last acknowledgements':<48} "
+          f"{report['drain_s']:>12.3f} s")
+    report = _pair(tmp, {"duration": seconds, "mode": "lockstep"}, {}, 120.0 + 2 * seconds,
+                   one_cpu=False)
+    rate = report["steps"] / report["loop_wall_s"]
+    print(f"{'  same, processes free on every CPU':<48} {rate:>12,.1f} steps/s")
+    if BASELINE:
+        print(f"{'  ... / baseline ping-pong on every CPU':<48} "
+              f"{rate / BASELINE['every CPU']:>12.2f}")
+
+
+def timer_lateness(seconds: float, busy: bool) -> float:
+    """The machine's own 1 kHz lateness: % of 1 ms ticks that a process waiting for each tick
+    on the loop's CPU sees more than a period late, sleeping (as the realtime simulator does)
+    or busy-polling the clock (what no design can beat: the CPU itself was taken away)."""
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {max(before)})
+    try:
+        n = int(seconds * 1000.0)
+        late = np.empty(n)
+        tick = time.perf_counter()
+        for i in range(n):
+            tick += 0.001
+            while (now := time.perf_counter()) < tick:
+                if not busy:
+                    time.sleep(tick - now)
+            late[i] = now - tick
+    finally:
+        os.sched_setaffinity(0, before)
+    percent = 100.0 * float(np.mean(late > 0.001))
+    label = f"reference: 1 kHz ticks > 1 ms late, {'busy-polling' if busy else 'sleeping'}"
+    print(f"{label:<48} {percent:>12.3f} %         "
+          f"p99 {np.percentile(late, 99) * 1e6:,.0f} us, max {late.max() * 1e6:,.0f} us")
+    return percent
 
 
 def realtime_dds(tmp: Path, seconds: float) -> None:
+    machine = timer_lateness(min(seconds, 10.0), busy=False)
+    timer_lateness(min(seconds, 10.0), busy=True)
     report = _pair(tmp, {"duration": seconds, "mode": "realtime"},
                    {"loop_mode": "realtime"}, 120.0 + 2 * seconds)
     steps = report["steps"]
-    line(f"realtime 1 kHz {seconds:g} s: late commands", 100.0 * report["late"] / steps, "%",
-         0.1, "lower")
+    late = 100.0 * report["late"] / steps
+    line(f"realtime 1 kHz {seconds:g} s: late commands", late, "%", 0.1, "lower")
+    if machine > 0.0:
+        print(f"{'  late commands / late sleeping ticks':<48} {late / machine:>12.2f}")
     print(f"{'  late / overruns / stale / steps':<48} {report['late']} / {report['overruns']} / "
           f"{report['stale']} / {steps}")
     for key, target in (("p50", None), ("p99", 600.0), ("max", None)):
@@ -137,10 +179,11 @@ def _pong(seconds: float) -> int:
     return 0
 
 
-def ping_pong(tmp: Path, rounds: int = 3000) -> None:
+def ping_pong(tmp: Path, one_cpu: bool, rounds: int = 3000,
+              paced_seconds: float = 0.0) -> None:
     """The transport's own limit on this machine: a trivial JointState / Float64MultiArray
-    ping-pong between two rclpy processes, the lockstep loop minus all its work."""
-    import os
+    ping-pong between two rclpy processes, the lockstep loop minus all its work; then, for
+    ``paced_seconds``, paced at 1 kHz: the realtime loop minus all its work."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -150,6 +193,10 @@ def ping_pong(tmp: Path, rounds: int = 3000) -> None:
     env = ros_environment(domain)
     child = NodeProcess("pong", [sys.executable, os.path.abspath(__file__), "--pong", "60"],
                         env, tmp)
+    affinity = os.sched_getaffinity(0)
+    if one_cpu:
+        share_one_cpu([child], [])
+        os.sched_setaffinity(0, {max(affinity)})  # the CPU share_one_cpu gives the loop
     os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     context = rclpy.context.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -174,10 +221,29 @@ def ping_pong(tmp: Path, rounds: int = 3000) -> None:
             while got[0] <= k:
                 executor.spin_once(timeout_sec=0.5)
         rate = rounds / (time.perf_counter() - start)
-        print(f"{'baseline: trivial DDS ping-pong, round trips/s':<48} {rate:>12,.1f} Hz")
-        BASELINE["rate"] = rate
+        where = "one CPU" if one_cpu else "every CPU"
+        print(f"{'reference: trivial DDS ping-pong, ' + where:<48} {rate:>12,.1f} round trips/s")
+        BASELINE[where] = rate
+        if paced_seconds:
+            # as the realtime loop: sleep to each 1 ms tick, ping, wait for the pong
+            latency = np.empty(int(paced_seconds * 1000.0))
+            tick = time.perf_counter()
+            for k in range(len(latency)):
+                tick += 0.001
+                while (now := time.perf_counter()) < tick:
+                    time.sleep(tick - now)
+                sent = time.perf_counter()
+                pub.publish(msg)
+                while got[0] <= rounds + k:
+                    executor.spin_once(timeout_sec=0.5)
+                latency[k] = time.perf_counter() - sent
+            print(f"{'reference: the same paced at 1 kHz, > 1 ms':<48} "
+                  f"{100.0 * np.mean(latency > 0.001):>12.3f} %         "
+                  f"p50 {np.percentile(latency, 50) * 1e6:,.0f} us, "
+                  f"p99 {np.percentile(latency, 99) * 1e6:,.0f} us")
     finally:
         context.try_shutdown()
+        os.sched_setaffinity(0, affinity)
         child.stop()
 
 
@@ -198,7 +264,8 @@ def main(argv=None) -> int:
     in_process(robot, args.inprocess_seconds)
     controller_compute(robot)
     with tempfile.TemporaryDirectory() as tmp:
-        ping_pong(Path(tmp))
+        ping_pong(Path(tmp), one_cpu=True, paced_seconds=10.0)
+        ping_pong(Path(tmp), one_cpu=False)
         lockstep_dds(Path(tmp), args.lockstep_seconds)
         load("after lockstep")
         realtime_dds(Path(tmp), args.realtime_seconds)
