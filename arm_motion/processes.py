@@ -106,8 +106,8 @@ def _parameter_text(value) -> str:
 def share_one_cpu(loop: list[NodeProcess], others: list[NodeProcess]) -> None:
     """Put the closed loop's two processes (simulator, controller) on one CPU, the others on the
     rest. The loop is a ping-pong: on one CPU each process hands the CPU to the other as it
-    blocks, without waking an idle CPU (measured here with bench/loop.py: lockstep 1,560 ->
-    2,760 steps/s; realtime p50 latency 580 -> 420 us). No-op on a single-CPU machine."""
+    blocks, without waking an idle CPU (bench/loop.py here: lockstep 1,792 -> 2,887 steps/s).
+    No-op on a single-CPU machine."""
     cpus = sorted(os.sched_getaffinity(0))
     if len(cpus) < 2:
         return
