@@ -40,7 +40,8 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from arm_control.controller import START_POLICIES, Controller, stamp_seconds
 from arm_control.laws import LAWS, MODES, GainError, sampled_pd_bounds, validate_gains
 from arm_control.reference import JointTrajectory, TrajectoryError
-from arm_motion.nodeutil import ReasonLog, StartupError, declare, load_robot, run_node
+from arm_motion.nodeutil import (ReasonLog, StartupError, declare, load_robot, reader_names,
+                                 run_node, unmatched_readers)
 
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # Publisher history: a reliable writer keeping only the last sample drops what a slower
@@ -150,13 +151,10 @@ class ControllerNode:
         self.wait_for_trajectory = declare(node, "wait_for_trajectory", False,
                                            "publish no command before a trajectory arrives",
                                            read_only=True)
-        self.wait_for_subscribers = int(declare(
-            node, "wait_for_subscribers", 1, "answer states only once the commands have this many "
-            "matched readers (the simulator, plus a recorder, which also reads the state topics)",
-            read_only=True))
-        if self.wait_for_subscribers < 1:
-            raise StartupError(f"wait_for_subscribers: expected an integer >= 1, got "
-                               f"{self.wait_for_subscribers}")
+        self.wait_for_readers = reader_names(declare(
+            node, "wait_for_readers", [], "answer states only once these nodes (a recorder that "
+            "must miss nothing) read the commands and the controller-state topics, besides the "
+            "simulator", read_only=True, empty="string"), "wait_for_readers")
         self.state_timeout = declare(
             node, "state_timeout", 1.0, "wall s without a valid /joint_states after which the "
             "controller logs that it has stopped commanding (0 = never)", read_only=True)
@@ -309,10 +307,9 @@ class ControllerNode:
         if not self.readers_ready:
             # unanswered, the lockstep simulator re-sends this state: answer once every reader
             # (the simulator, and a recorder that must miss nothing) is matched
-            extra = self.wait_for_subscribers - 1  # readers besides the simulator
-            self.readers_ready = (
-                self.cmd_pub.get_subscription_count() >= self.wait_for_subscribers
-                and all(pub.get_subscription_count() >= extra for pub in self.state_pubs))
+            self.readers_ready = self.cmd_pub.get_subscription_count() > 0 and not any(
+                unmatched_readers(self.node, pub.topic_name, self.wait_for_readers)
+                for pub in (self.cmd_pub, *self.state_pubs))
             if not self.readers_ready:
                 return
         stamp = msg.header.stamp

@@ -99,8 +99,10 @@ def declare(node, name: str, default, description: str, read_only: bool = False,
             return [] if value is None else list(value)
         value = node.declare_parameter(name, default, descriptor).value
     except InvalidParameterTypeException as error:
-        kind = type(default).__name__ if not isinstance(default, list) else \
-            f"list of {type(default[0]).__name__}"
+        if not isinstance(default, list):
+            kind = type(default).__name__
+        else:
+            kind = f"list of {type(default[0]).__name__ if default else empty}"
         raise StartupError(f"{name}: expected a {kind} like {default!r} ({error})") from None
     return list(value) if isinstance(default, list) else value
 
@@ -144,6 +146,24 @@ class ReasonLog:
                 self.last.clear()
             self.last[reason] = now
             self.logger.error(reason)
+
+
+def unmatched_readers(node, topic: str, names) -> list[str]:
+    """The nodes of ``names`` that do not read ``topic`` yet: "name" matches a node of that
+    name in any namespace, "/ns/name" only that fully qualified node."""
+    present = set()
+    for info in node.get_subscriptions_info_by_topic(topic):
+        present.add(info.node_name)
+        present.add(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+    return [name for name in names if name not in present]
+
+
+def reader_names(value, name: str) -> list[str]:
+    """A ``wait_for_readers`` parameter: node names, each non-empty; StartupError otherwise."""
+    names = [str(x) for x in value]
+    if any(not x.strip() for x in names):
+        raise StartupError(f"{name}: expected node names (like arm_recorder), got {names}")
+    return names
 
 
 def float_list(value) -> list[float]:

@@ -22,6 +22,7 @@ from arm_model import Robot, config_file
 from arm_model.description import read_yaml
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_environment,
                                   share_one_cpu)
+from arm_motion.recorder import NODE_NAME as RECORDER
 
 CONTROL_LAWS = ("ctc", "pdg")
 SPLINES = ("clamped", "natural")
@@ -170,16 +171,16 @@ def prepare(options: RunOptions) -> Prepared:
     parameters["arm_planner"].update(
         scenario_file=str(scenario_path), spline=options.spline, points_per_segment=points,
         robot_description_file=str(controller_path), start_delay=0.0,
-        wait_for_subscribers=2)  # the controller and the recorder
+        wait_for_readers=[RECORDER])
     parameters["arm_controller"].update(
         control_law=options.controller, robot_description_file=str(controller_path),
         wait_for_trajectory=True, rate_hz=rate, loop_mode=options.mode,
-        wait_for_subscribers=2)  # the simulator and the recorder
+        wait_for_readers=[RECORDER])
     parameters["arm_simulator"].update(
         mode=options.mode, robot_description_file=str(plant_path),
         initial_positions=[float(x) for x in scenario.initial_positions],
         duration=float(plan.duration), rate_hz=rate,
-        wait_for_subscribers=2)  # the controller and the recorder
+        wait_for_readers=[RECORDER])  # the bag must miss nothing
 
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     out_dir = Path(options.out) if options.out else \

@@ -12,9 +12,9 @@ Parameters
   start_delay (double, s)        sim time of the initial trajectory's time zero (its stamp)
   replan_lead (double, s)        a replan starts this long after the /joint_states stamp it uses
   state_timeout (double, s)      a replan waits this long for a /joint_states message
-  wait_for_subscribers (int)     publish the scenario only once the trajectory has this many
-                                 matched readers (0 = at once; a run sets 2: the controller and
-                                 the recorder; the planned path waits for all but the controller)
+  wait_for_readers (string[])    publish the scenario only once these nodes read the
+                                 trajectory and the planned path ([] = at once; a run sets
+                                 [arm_recorder], which must miss nothing)
 
 Topics
   publishes /arm_controller/joint_trajectory (trajectory_msgs/JointTrajectory, reliable,
@@ -52,7 +52,8 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from arm_model import Robot, config_dir
-from arm_motion.nodeutil import use_fastdds_profile
+from arm_motion.nodeutil import (StartupError, declare, reader_names, unmatched_readers,
+                                 use_fastdds_profile)
 from arm_planner.cartesian import CartesianPath
 from arm_planner.errors import PathError, PlanningError, ScenarioError
 from arm_planner.planner import make_plan, plan_from_state
@@ -85,15 +86,11 @@ PARAMETERS = (  # name, default (its type is the expected one), description
     ("start_delay", 0.0, "s, sim time of the initial trajectory's time zero"),
     ("replan_lead", 0.1, "s, a replan starts this long after the latest /joint_states stamp"),
     ("state_timeout", 1.0, "s, a replan waits this long for /joint_states, then is rejected"),
-    ("wait_for_subscribers", 0, "publish the scenario once the trajectory has this many readers"),
 )
+READERS_DESCRIPTION = "publish the scenario once these nodes read the trajectory and the path"
 
 
 _KIND_NAMES = {str: "a string", int: "an integer", float: "a number"}
-
-
-class StartupError(ValueError):
-    """A parameter or the scenario is invalid at start; the message says which and why."""
 
 
 def stamp_seconds(stamp) -> float:
@@ -189,6 +186,9 @@ class PlannerNode(Node):
             # Dynamic typing so a wrongly typed value reaches _read_parameters' named error.
             self.declare_parameter(name, default, ParameterDescriptor(description=description,
                                                                       dynamic_typing=True))
+        self.wait_for_readers = reader_names(
+            declare(self, "wait_for_readers", [], READERS_DESCRIPTION, empty="string"),
+            "parameter wait_for_readers")
         self._read_parameters()
         self.trajectory_pub = self.create_publisher(JointTrajectoryMsg, TRAJECTORY_TOPIC, LATCHED)
         self.path_pub = self.create_publisher(PathMsg, PLANNED_PATH_TOPIC, LATCHED)
@@ -229,10 +229,6 @@ class PlannerNode(Node):
             raise StartupError(f"parameter state_timeout: expected a time > 0 s, "
                                f"got {value['state_timeout']!r}")
         self.state_timeout = value["state_timeout"]
-        if value["wait_for_subscribers"] < 0:
-            raise StartupError(f"parameter wait_for_subscribers: expected an integer >= 0, "
-                               f"got {value['wait_for_subscribers']}")
-        self.wait_for_subscribers = value["wait_for_subscribers"]
         self.spline = value["spline"]
         self.points_per_segment = value["points_per_segment"]
         self.start_delay = value["start_delay"]
@@ -259,9 +255,8 @@ class PlannerNode(Node):
             self.ready_timer = self.create_timer(0.02, lambda: self._publish_when_matched(result))
 
     def _publish_when_matched(self, result) -> bool:
-        readers = self.wait_for_subscribers
-        if (self.trajectory_pub.get_subscription_count() < readers
-                or self.path_pub.get_subscription_count() < readers - 1):
+        if any(unmatched_readers(self, pub.topic_name, self.wait_for_readers)
+               for pub in (self.trajectory_pub, self.path_pub)):
             return False
         if self.ready_timer is not None:
             self.destroy_timer(self.ready_timer)

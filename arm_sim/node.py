@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from arm_motion.nodeutil import (LatencyRecord, ReasonLog, StartupError, declare, float_list,
-                                 load_robot, run_node)
+                                 load_robot, reader_names, run_node, unmatched_readers)
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
 from arm_sim.integrate import INTEGRATORS
 from arm_sim.plant import Plant, PlantDivergence
@@ -124,12 +124,10 @@ class Simulator:
             "oldest usable command, s"))
         self.startup_timeout = _positive("startup_timeout", decl(
             "startup_timeout", 30.0, "wall s to wait for the answer to the first state"))
-        self.wait_for_subscribers = int(decl(
-            "wait_for_subscribers", 1, "start only once /joint_states has this many matched "
-            "readers (the controller, plus a recorder that must miss nothing)"))
-        if self.wait_for_subscribers < 1:
-            raise StartupError(f"wait_for_subscribers: expected an integer >= 1, got "
-                               f"{self.wait_for_subscribers}")
+        self.wait_for_readers = reader_names(decl(
+            "wait_for_readers", [], "start only once these nodes (a recorder that must miss "
+            "nothing) read /joint_states, besides the controller", empty="string"),
+            "wait_for_readers")
         self.stop_on_timeout = decl("stop_on_command_timeout", False,
                                        "exit (code 2) instead of going on after a timeout")
         integrator = _choice("integrator", decl("integrator", "rk4", "rk4 | dop853"),
@@ -219,15 +217,21 @@ class Simulator:
             self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = sec, nanosec
             self.clock_pub.publish(self.clock_msg)
 
-    def _matched(self) -> bool:
-        """Someone reads the states and someone publishes commands (discovery is done)."""
-        return (self.js_pub.get_subscription_count() >= self.wait_for_subscribers
-                and self.cmd_sub.get_publisher_count() > 0)
+    def _unmatched(self) -> list[str]:
+        """Who is still missing: the controller (someone reads the states and publishes
+        commands) and the nodes of wait_for_readers; [] once discovery is done."""
+        missing = [] if (self.js_pub.get_subscription_count() > 0
+                         and self.cmd_sub.get_publisher_count() > 0) else ["a controller"]
+        return missing + unmatched_readers(self.node, self.js_pub.topic_name,
+                                           self.wait_for_readers)
 
     def _wait_for_controller(self, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
-        while not self.stop and not self._matched():
+        while not self.stop and (missing := self._unmatched()):
             if time.monotonic() > deadline:
+                self.log.warning(f"not matched within startup_timeout = "
+                                 f"{self.startup_timeout:g} s: {', '.join(missing)}; "
+                                 f"starting anyway")
                 return False
             self.executor.spin_once(timeout_sec=POLL)
         return not self.stop
@@ -242,11 +246,8 @@ class Simulator:
         self.wall_start = time.perf_counter()
         gc.collect()
         gc.freeze()  # no collector stalls in the loop (the start-up objects are never freed)
-        if not self._wait_for_controller(self.startup_timeout):
-            if self.stop:
-                return 0
-            self.log.warning(f"no controller matched within startup_timeout = "
-                             f"{self.startup_timeout:g} s; starting anyway")
+        if not self._wait_for_controller(self.startup_timeout) and self.stop:
+            return 0
         self.wall_start = time.perf_counter()  # the loop's own time, without discovery
         try:
             code = self._lockstep() if self.mode == "lockstep" else self._realtime()

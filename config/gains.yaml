@@ -9,7 +9,7 @@ arm_planner:
     start_delay: 0.0               # s, sim time of the initial trajectory's time zero
     replan_lead: 0.1               # s, a replan starts this long after the /joint_states it uses
     state_timeout: 1.0             # s, a replan waits this long for /joint_states, then rejects
-    wait_for_subscribers: 0        # publish the plan once this many readers match (0 = at once)
+    wait_for_readers: []           # publish the plan once these nodes read it ([] = at once)
 
 arm_controller:
   ros__parameters:
@@ -23,7 +23,7 @@ arm_controller:
     gravity_compensation: true     # PD+G's G(q) term (false = plain PD)
     publish_state: true            # /arm_controller/controller_state/{reference,error,output}
     wait_for_trajectory: false     # true: no command before the first trajectory
-    wait_for_subscribers: 1        # answer states once the commands have this many readers
+    wait_for_readers: []           # answer once these nodes (a recorder) read the commands
     state_timeout: 1.0             # s without a valid /joint_states: stop commanding, say so
     start_tolerance: 0.1           # rad, first trajectory point vs measured position
     on_start_error: accept         # accept (logged warning) | reject
@@ -44,7 +44,7 @@ arm_simulator:
     command_timeout: 0.5           # s: lockstep wait per step; realtime oldest usable command
     startup_timeout: 30.0          # s: lockstep wait for the answer to step 0
     stop_on_command_timeout: false # true: exit 2 on a timeout instead of going on
-    wait_for_subscribers: 1        # start once /joint_states has this many matched readers
+    wait_for_readers: []           # start once these nodes (a recorder) read /joint_states
     robot_description_file: ""     # the plant's model
     integrator: rk4                # rk4 | dop853 (reference, slow)
     substeps: 1                    # RK4 sub-steps per period

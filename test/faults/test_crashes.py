@@ -42,7 +42,7 @@ def test_killed_controller_policy_then_restart_takes_over_without_spike(launch, 
         probe.trajectory(times, positions, velocities=velocities))
     simulator = launch("simulator", parameters={
         "duration": duration, "initial_positions": Q0.tolist(), "command_timeout": 0.05,
-        "on_command_timeout": policy, "wait_for_subscribers": 2})  # the controller and the probe
+        "on_command_timeout": policy, "wait_for_readers": ["probe"]})  # the controller and the probe
     assert probe.spin_until(lambda: probe.node.count_publishers("/joint_states") > 0,
                             START_TIMEOUT), simulator.log_tail()
     first = launch("controller", name="controller_first", parameters={"wait_for_trajectory": True})
@@ -123,7 +123,7 @@ def test_killed_simulator_stops_commands_and_a_restarted_one_is_picked_up(launch
                             START_TIMEOUT), controller.log_tail()
     first = launch("simulator", name="simulator_first",
                    parameters={"initial_positions": Q0.tolist(), "duration": 0.0,
-                               "wait_for_subscribers": 2})
+                               "wait_for_readers": ["probe"]})
     assert probe.spin_until(lambda: any(stamp_ns(m) >= 200 * MS for m in states),
                             START_TIMEOUT), first.log_tail()
     first.signal(signal.SIGKILL)
@@ -142,7 +142,7 @@ def test_killed_simulator_stops_commands_and_a_restarted_one_is_picked_up(launch
     states.clear()
     second = launch("simulator", name="simulator_second",
                     parameters={"initial_positions": q1.tolist(), "duration": 0.5,
-                                "command_timeout": 2.0, "wait_for_subscribers": 2})
+                                "command_timeout": 2.0, "wait_for_readers": ["probe"]})
     probe.spin_until(lambda: second.poll() is not None, START_TIMEOUT + 10.0)
     assert_clean_exit(second)
     assert "no command within" not in log_text(second)   # every state answered
@@ -172,7 +172,7 @@ def test_controller_keeps_following_after_the_planner_dies(launch, probe, robot)
     q0 = reference.positions[0]
     simulator = launch("simulator", parameters={"initial_positions": q0.tolist(),
                                                 "duration": duration,
-                                                "wait_for_subscribers": 2})  # + the probe
+                                                "wait_for_readers": ["probe"]})  # + the probe
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 20.0)
     assert_clean_exit(simulator)
     assert "no command within" not in log_text(simulator)

@@ -126,7 +126,7 @@ def test_huge_accelerations_saturate_at_the_effort_limits_and_are_reported(launc
         probe.trajectory([0.0, 0.05], [q0, target], velocities=[np.zeros(6), np.zeros(6)]))
     simulator = launch("simulator", parameters={"duration": 0.5, "initial_positions": q0.tolist(),
                                                 "robot_description_file": str(limited),
-                                                "wait_for_subscribers": 2})  # + the probe
+                                                "wait_for_readers": ["probe"]})  # + the probe
     assert probe.spin_until(lambda: probe.node.count_publishers("/joint_states") > 0,
                             START_TIMEOUT)
     controller = launch("controller", parameters={"wait_for_trajectory": True,

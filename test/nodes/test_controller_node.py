@@ -178,6 +178,13 @@ def test_startup_errors_name_the_parameter(launch, tmp_path):
         ("simulator", {"wrench": [0.0] * 5}, "wrench: expected 6 values"),
         ("simulator", {"rate_hz": 1000}, "rate_hz: expected a float"),
         ("simulator", {"robot_description_file": str(bad_robot)}, "robot_description_file:"),
+        ("simulator", {"initial_velocities": "still"},
+         "initial_velocities: expected a list of double"),
+        ("simulator", {"wait_for_readers": 3}, "wait_for_readers: expected a list of string"),
+        ("simulator", {"wait_for_readers": ["arm_recorder", " "]},
+         "wait_for_readers: expected node names (like arm_recorder)"),
+        ("controller", {"wait_for_readers": [""]},
+         "wait_for_readers: expected node names (like arm_recorder)"),
     ]
     procs = [(launch(exe, parameters=params, name=f"{exe}_{i}"), text)
              for i, (exe, params, text) in enumerate(cases)]

@@ -130,3 +130,34 @@ def test_realtime_stale_command_policy(launch, probe, tmp_path):
     report = json.loads(stats.read_text())
     # about 0.8 s of the 1 s run without a fresh command: ~160 of 200 steps stale
     assert 100 < report["stale"] < 200
+
+
+def test_start_waits_for_the_named_reader_not_for_any_reader(launch, probe, ros_context):
+    # The probe plays the controller and a stray `ros2 topic echo /joint_states`; the
+    # simulator must still wait for the node it was told to wait for, then miss nothing.
+    import rclpy
+    from nodeprobe import RECORD
+    states = probe.record("/joint_states", JointState)
+    commands = probe.publisher(COMMANDS, Float64MultiArray)
+    simulator = launch("simulator", parameters={"mode": "realtime", "rate_hz": 200.0,
+                                                "duration": 0.5,
+                                                "wait_for_readers": ["late_recorder"]})
+    assert probe.spin_until(lambda: probe.matched(COMMANDS), START_TIMEOUT), simulator.log_tail()
+    probe.spin_for(1.5)
+    assert states == [], "started before late_recorder read /joint_states"
+    recorder = rclpy.create_node("late_recorder", context=ros_context)
+    recorded = []
+    recorder.create_subscription(JointState, "/joint_states", recorded.append, RECORD)
+    probe.executor.add_node(recorder)
+    try:
+        assert probe.spin_until(lambda: len(states) > 0, START_TIMEOUT), simulator.log_tail()
+        commands.publish(probe.command([0.0] * 6))  # answers state 0: the clock starts
+        assert probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
+        assert_clean_exit(simulator)
+        probe.spin_for(0.2)
+    finally:
+        probe.executor.remove_node(recorder)
+        recorder.destroy_node()
+    assert "starting anyway" not in log_text(simulator)
+    # every state of the run, from the first: 0 to 0.5 s on the 5 ms grid
+    assert sorted({stamp_ns(m) for m in recorded}) == [k * 5_000_000 for k in range(101)]

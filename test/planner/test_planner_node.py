@@ -216,6 +216,10 @@ def test_bad_start_up_input_is_one_named_error_and_exit_1(launch, tmp_path):
          "parameter points_per_segment: expected an integer, got 2.5"),
         ({"scenario_file": "step", "robot_description_file": "missing.yaml"},
          "missing.yaml: cannot read file"),
+        ({"scenario_file": "step", "wait_for_readers": 2},
+         "wait_for_readers: expected a list of string"),
+        ({"scenario_file": "step", "wait_for_readers": ["arm_recorder", ""]},
+         "parameter wait_for_readers: expected node names (like arm_recorder)"),
     ]
     planners = [launch("planner", parameters=p, name=f"planner{k}")
                 for k, (p, _) in enumerate(cases)]
