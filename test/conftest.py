@@ -1,11 +1,15 @@
 """Shared fixtures. Node tests isolate themselves on a unique ROS_DOMAIN_ID per run."""
 import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 # DDS discovery never leaves this machine, even for a test that forgets.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# the node tests' probe and helpers (test/nodes/nodeprobe.py), for every test folder
+sys.path.insert(0, str(Path(__file__).resolve().parent / "nodes"))
 
 
 @pytest.fixture(scope="session")
@@ -62,3 +66,12 @@ def ros_context(ros_domain):
     rclpy.init(context=context, domain_id=ros_domain)
     yield context
     context.try_shutdown()
+
+
+@pytest.fixture
+def probe(ros_context):
+    """The test's own node on its domain (nodeprobe.Probe), closed afterwards."""
+    from nodeprobe import Probe
+    p = Probe(ros_context)
+    yield p
+    p.close()

@@ -4,7 +4,6 @@ What the node publishes is compared with the ROS-free core's plan of the same sc
 node is checked as the thin adapter it should be.
 """
 import signal
-import time
 
 import numpy as np
 import pytest
@@ -17,51 +16,17 @@ rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from nodeprobe import LATCHED  # noqa: E402
+
+TRAJECTORY = "/arm_controller/joint_trajectory"
+PLANNED_PATH = "/arm_planner/planned_path"
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 START_TIMEOUT = 30.0  # s: rclpy and numpy import, robot and scenario load on a busy machine
 MESSAGE_TIMEOUT = 10.0
-
-
-class Probe:
-    """The test's own node: subscribes to the planner's outputs and publishes its inputs."""
-
-    def __init__(self, context):
-        self.node = rclpy.create_node("probe", context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.trajectories, self.paths = [], []
-
-    def subscribe(self):
-        self.node.create_subscription(JointTrajectory, "/arm_controller/joint_trajectory",
-                                      self.trajectories.append, LATCHED)
-        self.node.create_subscription(Path, "/arm_planner/planned_path", self.paths.append,
-                                      LATCHED)
-
-    def spin_until(self, condition, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return condition()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-
-
-@pytest.fixture
-def probe(ros_context):
-    p = Probe(ros_context)
-    yield p
-    p.close()
 
 
 def seconds(stamp):
@@ -82,10 +47,12 @@ def test_late_subscriber_receives_the_planned_scenario(launch, probe, robot):
                                             "robot_description_file": "robot.yaml"})
     assert planner.wait_for_log("published scenario 'pick_place'", START_TIMEOUT), \
         planner.log_tail()
-    probe.subscribe()  # after the publication: transient local must still deliver it
-    assert probe.spin_until(lambda: probe.trajectories and probe.paths, MESSAGE_TIMEOUT), \
+    # after the publication: transient local must still deliver it
+    trajectories = probe.record(TRAJECTORY, JointTrajectory, LATCHED)
+    paths = probe.record(PLANNED_PATH, Path, LATCHED)
+    assert probe.spin_until(lambda: trajectories and paths, MESSAGE_TIMEOUT), \
         planner.log_tail()
-    msg = probe.trajectories[0]
+    msg = trajectories[0]
     expected = plan(load_scenario("pick_place", robot), robot, "natural", 4)
     times, positions, velocities, accelerations = as_arrays(msg)
     assert list(msg.joint_names) == robot.joint_names
@@ -94,7 +61,7 @@ def test_late_subscriber_receives_the_planned_scenario(launch, probe, robot):
     assert np.abs(positions - expected.positions).max() < 1e-12
     assert np.abs(velocities - expected.velocities).max() < 1e-12
     assert np.abs(accelerations - expected.accelerations).max() < 1e-12
-    path = probe.paths[0]
+    path = paths[0]
     assert path.header.frame_id == "base_link" and len(path.poses) == len(times)
     for item, t, q in zip(path.poses, expected.times, expected.positions):
         p, o = item.pose.position, item.pose.orientation
@@ -137,9 +104,10 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
     planner = launch("planner", parameters={"scenario_file": "step", "replan_lead": 0.25,
                                             "state_timeout": 0.5})
     assert planner.wait_for_log("published scenario 'step'", START_TIMEOUT), planner.log_tail()
-    probe.subscribe()
-    assert probe.spin_until(lambda: probe.trajectories, MESSAGE_TIMEOUT), planner.log_tail()
-    assert len(probe.trajectories[0].points) == 1  # the step: one point held from t = 0
+    trajectories = probe.record(TRAJECTORY, JointTrajectory, LATCHED)
+    paths = probe.record(PLANNED_PATH, Path, LATCHED)
+    assert probe.spin_until(lambda: trajectories, MESSAGE_TIMEOUT), planner.log_tail()
+    assert len(trajectories[0].points) == 1  # the step: one point held from t = 0
     path_pub = probe.node.create_publisher(Path, "/arm_planner/cartesian_path", RELIABLE)
     assert probe.spin_until(lambda: path_pub.get_subscription_count() > 0, MESSAGE_TIMEOUT)
 
@@ -172,13 +140,13 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
     path_pub.publish(cartesian_path(good))
     assert rejected("/joint_states: no position for joint 'joint6'"), planner.log_tail()
     probe.spin_until(lambda: False, 0.3)  # anything published for a bad path would arrive now
-    assert len(probe.trajectories) == 1 and planner.poll() is None
+    assert len(trajectories) == 1 and planner.poll() is None
 
     state[0] = joint_state(reversed(robot.joint_names), q_now[::-1], 3.5, [0.0] * 5 + [0.2])
     path_pub.publish(cartesian_path(good))
-    assert probe.spin_until(lambda: len(probe.trajectories) == 2, MESSAGE_TIMEOUT), \
+    assert probe.spin_until(lambda: len(trajectories) == 2, MESSAGE_TIMEOUT), \
         planner.log_tail()
-    msg = probe.trajectories[1]
+    msg = trajectories[1]
     times, positions, velocities, _ = as_arrays(msg)
     assert seconds(msg.header.stamp) == pytest.approx(3.5 + 0.25, abs=1e-9)
     assert times[0] == 0.0 and times[-1] == pytest.approx(2.0, abs=1e-15)
@@ -189,8 +157,8 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
     assert np.abs(end[:3, :3] - np.diag([1.0, -1.0, -1.0])).max() < 1e-9
     assert planner.wait_for_log("the arm moves at up to 0.2 rad/s: the replan starts at rest",
                                 MESSAGE_TIMEOUT), planner.log_tail()
-    assert probe.spin_until(lambda: len(probe.paths) == 2, MESSAGE_TIMEOUT)
-    assert len(probe.paths[1].poses) == len(times)
+    assert probe.spin_until(lambda: len(paths) == 2, MESSAGE_TIMEOUT)
+    assert len(paths[1].poses) == len(times)
     assert planner.poll() is None
 
 
