@@ -30,7 +30,6 @@ import time
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -41,7 +40,7 @@ from arm_control.controller import START_POLICIES, Controller, stamp_seconds
 from arm_control.laws import LAWS, MODES, GainError, sampled_pd_bounds, validate_gains
 from arm_control.reference import JointTrajectory, TrajectoryError
 from arm_motion.nodeutil import (ReasonLog, StartupError, declare, load_robot, reader_names,
-                                 run_node, unmatched_readers)
+                                 release, run_node, unmatched_readers)
 
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # Publisher history: a reliable writer keeping only the last sample drops what a slower
@@ -391,13 +390,7 @@ class ControllerNode:
                              f": no commands are published until the simulator is back")
 
     def destroy(self):
-        # a writer's history goes with its node: let a lagging reader (the recorder) take
-        # every command and state published so far before the node goes (at most 1 s)
-        deadline = time.monotonic() + 1.0
-        for pub in (self.cmd_pub, *self.state_pubs):
-            pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
+        release(self.node, self.executor, (self.cmd_pub, *self.state_pubs))
 
 
 def main(args=None) -> int:

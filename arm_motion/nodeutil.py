@@ -8,11 +8,13 @@ import math
 import os
 import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -85,6 +87,16 @@ def run_node(name: str, make, args=None) -> int:
     return code
 
 
+def release(node, executor, writers, timeout: float = 1.0) -> None:
+    """End a node: a writer's history goes with its node, so first let a lagging reader (the
+    recorder) take what ``writers`` published, at most ``timeout`` s for all of them."""
+    deadline = time.monotonic() + timeout
+    for writer in writers:
+        writer.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
+    executor.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+
+
 _EMPTY_TYPES = {"double": Parameter.Type.DOUBLE_ARRAY, "string": Parameter.Type.STRING_ARRAY}
 
 
@@ -138,7 +150,6 @@ class ReasonLog:
         self.count = 0
 
     def __call__(self, reason: str) -> None:
-        import time
         self.count += 1
         now = time.monotonic()
         if now - self.last.get(reason, -1e9) >= self.period:

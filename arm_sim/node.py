@@ -32,7 +32,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from arm_motion.nodeutil import (LatencyRecord, ReasonLog, StartupError, declare, float_list,
-                                 load_robot, reader_names, run_node, unmatched_readers)
+                                 load_robot, reader_names, release, run_node,
+                                 unmatched_readers)
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
 from arm_sim.integrate import INTEGRATORS
 from arm_sim.plant import Plant, PlantDivergence
@@ -410,11 +411,7 @@ class Simulator:
             json.dump(stats, handle, indent=1)
 
     def destroy(self):
-        # a writer's history goes with its node: let a lagging reader (the recorder) take
-        # every state published so far before the node goes (at most 1 s)
-        self.js_pub.wait_for_all_acked(Duration(seconds=1.0))
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
+        release(self.node, self.executor, (self.js_pub,))
 
 
 def main(args=None) -> int:
