@@ -103,15 +103,22 @@ def _parameter_text(value) -> str:
     return str(value)
 
 
+def loop_cpu() -> int | None:
+    """The CPU that share_one_cpu gives the loop (the last one this process may use); None
+    on a single-CPU machine."""
+    cpus = os.sched_getaffinity(0)
+    return max(cpus) if len(cpus) > 1 else None
+
+
 def share_one_cpu(loop: list[NodeProcess], others: list[NodeProcess]) -> None:
     """Put the closed loop's two processes (simulator, controller) on one CPU, the others on the
     rest. The loop is a ping-pong: on one CPU each process hands the CPU to the other as it
     blocks, without waking an idle CPU (bench/loop.py here: lockstep 1,792 -> 2,887 steps/s).
     No-op on a single-CPU machine."""
-    cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2:
+    cpu = loop_cpu()
+    if cpu is None:
         return
-    for procs, where in ((loop, {cpus[-1]}), (others, set(cpus[:-1]))):
+    for procs, where in ((loop, {cpu}), (others, os.sched_getaffinity(0) - {cpu})):
         for proc in procs:
             try:
                 os.sched_setaffinity(proc.pid, where)

@@ -11,6 +11,7 @@ The simulator and controller run as the orchestrator runs them: on one CPU
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -25,8 +26,8 @@ from arm_control.controller import Controller
 from arm_control.reference import JointTrajectory
 from arm_model import Robot
 from arm_motion.inproc import run_closed_loop
-from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_environment,
-                                  share_one_cpu)
+from arm_motion.processes import (NodeProcess, command, fresh_domain_id, loop_cpu,
+                                  ros_environment, share_one_cpu)
 
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
 
@@ -111,24 +112,37 @@ def lockstep_dds(tmp: Path, seconds: float) -> None:
               f"{rate / BASELINE['every CPU']:>12.2f}")
 
 
+@contextlib.contextmanager
+def on_loop_cpu(pinned: bool = True):
+    """Run this process on the loop's CPU (processes.loop_cpu) inside the block."""
+    before = os.sched_getaffinity(0)
+    cpu = loop_cpu()
+    if pinned and cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def wait_until(tick: float, busy: bool = False) -> float:
+    """Wait for perf_counter() to reach ``tick`` s, sleeping or busy-polling; the time then."""
+    while (now := time.perf_counter()) < tick:
+        if not busy:
+            time.sleep(tick - now)
+    return now
+
+
 def timer_lateness(seconds: float, busy: bool) -> float:
     """The machine's own 1 kHz lateness: % of 1 ms ticks that a process waiting for each tick
     on the loop's CPU sees more than a period late, sleeping (as the realtime simulator does)
     or busy-polling the clock (what no design can beat: the CPU itself was taken away)."""
-    before = os.sched_getaffinity(0)
-    os.sched_setaffinity(0, {max(before)})
-    try:
-        n = int(seconds * 1000.0)
-        late = np.empty(n)
+    with on_loop_cpu():
+        late = np.empty(int(seconds * 1000.0))
         tick = time.perf_counter()
-        for i in range(n):
+        for i in range(len(late)):
             tick += 0.001
-            while (now := time.perf_counter()) < tick:
-                if not busy:
-                    time.sleep(tick - now)
-            late[i] = now - tick
-    finally:
-        os.sched_setaffinity(0, before)
+            late[i] = wait_until(tick, busy) - tick
     percent = 100.0 * float(np.mean(late > 0.001))
     label = f"reference: 1 kHz ticks > 1 ms late, {'busy-polling' if busy else 'sleeping'}"
     print(f"{label:<48} {percent:>12.3f} %         "
@@ -193,58 +207,56 @@ def ping_pong(tmp: Path, one_cpu: bool, rounds: int = 3000,
     env = ros_environment(domain)
     child = NodeProcess("pong", [sys.executable, os.path.abspath(__file__), "--pong", "60"],
                         env, tmp)
-    affinity = os.sched_getaffinity(0)
     if one_cpu:
         share_one_cpu([child], [])
-        os.sched_setaffinity(0, {max(affinity)})  # the CPU share_one_cpu gives the loop
     os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        node = rclpy.create_node("bench_ping", context=context)
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        pub = node.create_publisher(JointState, "/bench_ping", qos)
-        got = [0]
-        sub = node.create_subscription(Float64MultiArray, "/bench_pong",
-                                       lambda _m: got.__setitem__(0, got[0] + 1), qos)
-        executor = EventsExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 60.0
-        while (pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0) and \
-                time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        msg = JointState(name=[f"joint{i}" for i in range(1, 7)], position=[0.0] * 6,
-                         velocity=[0.0] * 6, effort=[0.0] * 6)
-        start = time.perf_counter()
-        for k in range(rounds):
-            pub.publish(msg)
-            while got[0] <= k:
-                executor.spin_once(timeout_sec=0.5)
-        rate = rounds / (time.perf_counter() - start)
-        where = "one CPU" if one_cpu else "every CPU"
-        print(f"{'reference: trivial DDS ping-pong, ' + where:<48} {rate:>12,.1f} round trips/s")
-        BASELINE[where] = rate
-        if paced_seconds:
-            # as the realtime loop: sleep to each 1 ms tick, ping, wait for the pong
-            latency = np.empty(int(paced_seconds * 1000.0))
-            tick = time.perf_counter()
-            for k in range(len(latency)):
-                tick += 0.001
-                while (now := time.perf_counter()) < tick:
-                    time.sleep(tick - now)
-                sent = time.perf_counter()
+    with on_loop_cpu(pinned=one_cpu):
+        context = rclpy.context.Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            node = rclpy.create_node("bench_ping", context=context)
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            pub = node.create_publisher(JointState, "/bench_ping", qos)
+            got = [0]
+            sub = node.create_subscription(Float64MultiArray, "/bench_pong",
+                                           lambda _m: got.__setitem__(0, got[0] + 1), qos)
+            executor = EventsExecutor(context=context)
+            executor.add_node(node)
+            deadline = time.monotonic() + 60.0
+            while (pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0) and \
+                    time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            msg = JointState(name=[f"joint{i}" for i in range(1, 7)], position=[0.0] * 6,
+                             velocity=[0.0] * 6, effort=[0.0] * 6)
+            start = time.perf_counter()
+            for k in range(rounds):
                 pub.publish(msg)
-                while got[0] <= rounds + k:
+                while got[0] <= k:
                     executor.spin_once(timeout_sec=0.5)
-                latency[k] = time.perf_counter() - sent
-            print(f"{'reference: the same paced at 1 kHz, > 1 ms':<48} "
-                  f"{100.0 * np.mean(latency > 0.001):>12.3f} %         "
-                  f"p50 {np.percentile(latency, 50) * 1e6:,.0f} us, "
-                  f"p99 {np.percentile(latency, 99) * 1e6:,.0f} us")
-    finally:
-        context.try_shutdown()
-        os.sched_setaffinity(0, affinity)
-        child.stop()
+            rate = rounds / (time.perf_counter() - start)
+            where = "one CPU" if one_cpu else "every CPU"
+            print(f"{'reference: trivial DDS ping-pong, ' + where:<48} {rate:>12,.1f} "
+                  f"round trips/s")
+            BASELINE[where] = rate
+            if paced_seconds:
+                # as the realtime loop: sleep to each 1 ms tick, ping, wait for the pong
+                latency = np.empty(int(paced_seconds * 1000.0))
+                tick = time.perf_counter()
+                for k in range(len(latency)):
+                    tick += 0.001
+                    wait_until(tick)
+                    sent = time.perf_counter()
+                    pub.publish(msg)
+                    while got[0] <= rounds + k:
+                        executor.spin_once(timeout_sec=0.5)
+                    latency[k] = time.perf_counter() - sent
+                print(f"{'reference: the same paced at 1 kHz, > 1 ms':<48} "
+                      f"{100.0 * np.mean(latency > 0.001):>12.3f} %         "
+                      f"p50 {np.percentile(latency, 50) * 1e6:,.0f} us, "
+                      f"p99 {np.percentile(latency, 99) * 1e6:,.0f} us")
+        finally:
+            context.try_shutdown()
+            child.stop()
 
 
 BASELINE = {}
