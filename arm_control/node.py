@@ -39,7 +39,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from arm_control.controller import START_POLICIES, Controller, stamp_seconds
 from arm_control.laws import LAWS, MODES, GainError, sampled_pd_bounds, validate_gains
 from arm_control.reference import JointTrajectory, TrajectoryError
-from arm_motion.nodeutil import (ReasonLog, StartupError, declare, load_robot, reader_names,
+from arm_ros.nodeutil import (ReasonLog, StartupError, declare, load_robot, reader_names,
                                  release, run_node, unmatched_readers)
 
 RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

@@ -105,7 +105,7 @@ def _cmd_ik(args) -> int:
 
 
 def _cmd_urdf(args) -> int:
-    from arm_motion.urdf import robot_urdf
+    from arm_model.urdf import robot_urdf
     print(robot_urdf(_robot(args.robot)))
     return 0
 

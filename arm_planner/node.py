@@ -52,7 +52,7 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from arm_model import Robot, config_dir
-from arm_motion.nodeutil import (StartupError, declare, reader_names, unmatched_readers,
+from arm_ros.nodeutil import (StartupError, declare, reader_names, unmatched_readers,
                                  use_fastdds_profile)
 from arm_planner.cartesian import CartesianPath
 from arm_planner.errors import PathError, PlanningError, ScenarioError

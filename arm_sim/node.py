@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from arm_motion.nodeutil import (LatencyRecord, ReasonLog, StartupError, declare, float_list,
+from arm_ros.nodeutil import (LatencyRecord, ReasonLog, StartupError, declare, float_list,
                                  load_robot, reader_names, release, run_node,
                                  unmatched_readers)
 from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
@@ -96,7 +96,7 @@ class Simulator:
         self.state_msg.effort = [0.0] * n
         self.clock_msg = Clock()
         # the arm for robot_state_publisher and RViz, as the URDF of the plant's description
-        from arm_motion.urdf import robot_urdf
+        from arm_model.urdf import robot_urdf
         self.description_pub = self.node.create_publisher(String, "/robot_description", LATCHED)
         self.description_pub.publish(String(data=robot_urdf(self.plant.robot)))
         self.executor = EventsExecutor(context=context)

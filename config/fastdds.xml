@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  Fast DDS defaults for arm_motion's nodes (arm_motion.nodeutil.init points
+  Fast DDS defaults for arm_motion's nodes (arm_ros.nodeutil.init points
   FASTRTPS_DEFAULT_PROFILES_FILE here unless the user already set a profiles file).
 
   A reliable writer learns that its readers have everything only from their

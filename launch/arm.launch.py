@@ -62,7 +62,7 @@ def scenario_start(scenario: str, params_file: str) -> tuple[list[float], float]
 
 
 def _robot(description: str):
-    from arm_motion.nodeutil import load_robot
+    from arm_ros.nodeutil import load_robot
     return load_robot(description)
 
 

@@ -2,7 +2,7 @@
 import xml.etree.ElementTree as ET
 
 from arm_model import config_file
-from arm_motion.nodeutil import use_fastdds_profile
+from arm_ros.nodeutil import use_fastdds_profile
 
 NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from arm_model import Robot
-from arm_motion.urdf import fixed_part, link_names, robot_urdf
+from arm_model.urdf import fixed_part, link_names, robot_urdf
 
 yourdfpy = pytest.importorskip("yourdfpy")
 
