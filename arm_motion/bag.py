@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from arm_ros import contract
+
 JOINT_STATE = "sensor_msgs/msg/JointState"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
@@ -35,23 +37,8 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 STRING = "std_msgs/msg/String"
 DECODED_TYPES = (JOINT_STATE, FLOAT64_MULTI_ARRAY, JOINT_TRAJECTORY, PATH, CLOCK, STRING)
 
-# QoS kinds of the suite's publishers: "reliable" (volatile), "latched" (reliable, transient
-# local: a late subscriber still gets the last message), "clock" (best effort, as rclcpp's
-# ClockQoS and rclpy's time source).
-RELIABLE, LATCHED, CLOCK_QOS = "reliable", "latched", "clock"
-
-# Every topic of the suite: name -> (type, QoS kind). The recorder's default list.
-SUITE_TOPICS: dict[str, tuple[str, str]] = {
-    "/joint_states": (JOINT_STATE, RELIABLE),
-    "/clock": (CLOCK, CLOCK_QOS),
-    "/effort_controller/commands": (FLOAT64_MULTI_ARRAY, RELIABLE),
-    "/arm_controller/joint_trajectory": (JOINT_TRAJECTORY, LATCHED),
-    "/arm_controller/controller_state/reference": (JOINT_STATE, RELIABLE),
-    "/arm_controller/controller_state/error": (JOINT_STATE, RELIABLE),
-    "/arm_controller/controller_state/output": (JOINT_STATE, RELIABLE),
-    "/arm_planner/planned_path": (PATH, LATCHED),
-    "/robot_description": (STRING, LATCHED),
-}
+# Every topic the suite's nodes publish: name -> (type, QoS kind name). The recorder's default.
+SUITE_TOPICS: dict[str, tuple[str, str]] = {t.name: (t.type, t.qos.name) for t in contract.RECORDED}
 
 
 class BagError(RuntimeError):
@@ -172,17 +159,16 @@ class Bag:
 
 
 def offered_qos(kind: str):
-    """The rosbags QoS profile stored for a topic, so that ``ros2 bag play`` offers it again."""
+    """The rosbags QoS profile stored for a topic, so that ``ros2 bag play`` offers it again:
+    the contract's writer profile of that QoS kind."""
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
     default = QosTime(0, 0)  # 0 = the RMW default (infinite)
-    depth, reliability, durability = {
-        RELIABLE: (10, QosReliability.RELIABLE, QosDurability.VOLATILE),
-        LATCHED: (1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL),
-        CLOCK_QOS: (1, QosReliability.BEST_EFFORT, QosDurability.VOLATILE),
-    }[kind]
-    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, default, default,
-               QosLiveliness.AUTOMATIC, default, False)
+    qos = contract.QOS_KINDS[kind]
+    return Qos(QosHistory.KEEP_LAST, qos.writer_depth,
+               QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
+               QosDurability.TRANSIENT_LOCAL if qos.latched else QosDurability.VOLATILE,
+               default, default, QosLiveliness.AUTOMATIC, default, False)
 
 
 class BagWriter:
@@ -204,7 +190,7 @@ class BagWriter:
             if msgtype not in typestore.types:
                 raise BagError(f"topic {topic}: unknown message type {msgtype!r} "
                                f"(expected a ROS 2 Jazzy type such as {JOINT_STATE})")
-            if kind not in (RELIABLE, LATCHED, CLOCK_QOS):
+            if kind not in contract.QOS_KINDS:
                 raise BagError(f"topic {topic}: unknown QoS kind {kind!r}")
         try:
             self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -399,9 +385,9 @@ class Tracking:
     qdd_d: np.ndarray
 
 
-STATE_TOPIC = "/joint_states"
-REFERENCE_TOPIC = "/arm_controller/controller_state/reference"
-PATH_TOPIC = "/arm_planner/planned_path"
+STATE_TOPIC = contract.JOINT_STATES.name
+REFERENCE_TOPIC = contract.REFERENCE.name
+PATH_TOPIC = contract.PLANNED_PATH.name
 
 
 def _reorder(series: JointStateSeries, names: list[str], where: str) -> JointStateSeries:

@@ -21,14 +21,10 @@ import time
 from datetime import datetime
 from functools import partial
 
-from arm_motion.bag import (CLOCK_QOS, LATCHED, RELIABLE, SUITE_TOPICS, BagError, BagWriter)
+from arm_motion.bag import SUITE_TOPICS, BagError, BagWriter
+from arm_ros import contract
 
-NODE_NAME = "arm_recorder"
-# Subscription history KEEP_ALL: with KEEP_LAST a burst (a lockstep simulator runs faster than
-# real time) overflows the queue and the oldest messages are dropped unrecorded; with KEEP_ALL
-# a reliable publisher keeps them until taken (KEEP_ALL publishers then wait for the recorder).
-# Depth only sizes the initial allocation here.
-_HISTORY_DEPTH = 1000
+NODE_NAME = contract.RECORDER
 # After SIGINT/SIGTERM, keep taking queued messages until none came for this long (bounded).
 _DRAIN_QUIET_S = 0.1
 _DRAIN_MAX_S = 1.0
@@ -45,7 +41,7 @@ def parse_topics(entries: list[str]) -> dict[str, tuple[str, str]]:
             raise BagError(f"parameter topics: {entry!r}: expected an absolute topic name "
                            f"('/name' or '/name:pkg/msg/Type')")
         if msgtype:
-            topics[name] = (msgtype, SUITE_TOPICS.get(name, (None, RELIABLE))[1])
+            topics[name] = (msgtype, SUITE_TOPICS.get(name, (None, contract.STREAM.name))[1])
         elif name in SUITE_TOPICS:
             topics[name] = SUITE_TOPICS[name]
         else:
@@ -64,12 +60,11 @@ def _message_class(msgtype: str):
 
 
 def _qos(kind: str):
-    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-    reliability = ReliabilityPolicy.BEST_EFFORT if kind == CLOCK_QOS else ReliabilityPolicy.RELIABLE
-    durability = (DurabilityPolicy.TRANSIENT_LOCAL if kind == LATCHED
-                  else DurabilityPolicy.VOLATILE)
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=_HISTORY_DEPTH,
-                      reliability=reliability, durability=durability)
+    """KEEP_ALL: with KEEP_LAST a burst (a lockstep simulator runs faster than real time)
+    overflows the queue and the oldest messages are dropped unrecorded; with KEEP_ALL a reliable
+    publisher keeps them until taken."""
+    from arm_ros.qos import reader_qos
+    return reader_qos(contract.QOS_KINDS[kind], keep_all=True)
 
 
 def _make_node(context=None):
