@@ -2,8 +2,13 @@
 
 ``Controller.update(t, q, qd)`` returns the saturated torque and the reference and error it
 came from. Before any trajectory it holds the first position it measured (at rest). A
-trajectory is given with the absolute sim time of its time zero (``start``, s); it replaces
-the current one whole (no splicing as JTC does), and is sampled at t - start.
+trajectory is given with the absolute sim time of its time zero (``start``, s), with
+joint_trajectory_controller's semantics: start 0 means "now" (the latest state's time, or
+the next one's when none came yet); a trajectory whose end is already past is rejected; one
+that started in the past is followed from its current sample, with a warning; when its first
+point lies after its time zero, the measured state is put before it (JTC does the same), so
+the arm moves there from where it is. It replaces the current one whole (no splicing as JTC
+does), and is sampled at t - start.
 """
 from __future__ import annotations
 
@@ -36,6 +41,21 @@ class Output:
     qdd_d: np.ndarray
     e: np.ndarray
     de: np.ndarray
+
+
+def _from_state(trajectory: JointTrajectory, q, qd=None) -> JointTrajectory:
+    """The trajectory with the measured state (q rad, qd rad/s, at rest in acceleration) put
+    before its first point, at its time zero, as JTC does when the first point is later."""
+    n = len(trajectory.joint_names)
+
+    def first(values, extra):
+        return None if values is None else np.vstack([extra, values])
+
+    velocity = np.zeros(n) if qd is None else np.asarray(qd, dtype=float)
+    return JointTrajectory(trajectory.joint_names, np.concatenate([[0.0], trajectory.times]),
+                           first(trajectory.positions, np.asarray(q, dtype=float)),
+                           first(trajectory.velocities, velocity),
+                           first(trajectory.accelerations, np.zeros(n)))
 
 
 def reorder(trajectory: JointTrajectory, joint_names) -> JointTrajectory:
@@ -91,6 +111,7 @@ class Controller:
         self._limited = bool(np.isfinite(self.effort_limits).any())  # skip clip() when unlimited
         self.trajectory: JointTrajectory | None = None
         self.start = 0.0
+        self._start_now = False  # the trajectory's start is the next update's time
         self._hold: np.ndarray | None = None
         self._zero = np.zeros(self.n)
 
@@ -105,20 +126,33 @@ class Controller:
         self.kp, self.kv = validate_gains(kp, kv, self.n)
 
     def set_trajectory(self, trajectory: JointTrajectory, start: float,
-                       q: np.ndarray | None = None) -> str | None:
-        """Follow ``trajectory`` from absolute sim time ``start`` s.
+                       q: np.ndarray | None = None, now: float | None = None,
+                       qd: np.ndarray | None = None) -> str | None:
+        """Follow ``trajectory`` from absolute sim time ``start`` s (0 = now).
 
-        Raises TrajectoryError (the current trajectory stays) for unknown or missing joints, or
-        when the first point is farther than start_tolerance from the measured ``q`` (n,) rad
-        and the policy is ``reject``; returns a warning text when it is far and accepted.
+        now: sim time s of the latest measured state (None: none yet, then "now" is the next
+        update's time); q rad, qd rad/s (n,): that state. Raises TrajectoryError (the current
+        trajectory stays) for unknown or missing joints, a trajectory that ends before ``now``,
+        or a first point farther than start_tolerance from the measured ``q`` when the policy
+        is ``reject``; returns a warning text when it is far and accepted, or started in the
+        past.
         """
         if not math.isfinite(start):
             raise TrajectoryError(f"header.stamp: expected a finite time, got {start!r}")
         trajectory = reorder(trajectory, self.joint_names)
-        warning = None
+        warnings = []
+        if start == 0.0 and now is not None:
+            start = now
+        elif now is not None and start < now:
+            end = start + trajectory.duration
+            if end < now:
+                raise TrajectoryError(f"header.stamp: the trajectory ends at sim time {end:.6f} s, "
+                                      f"before the current {now:.6f} s (stamp 0 = start now)")
+            warnings.append(f"header.stamp: started {now - start:.6g} s before the current sim "
+                            f"time {now:.6f} s; followed from its sample at {now - start:.6g} s")
         if q is None:
             q = self._hold
-        if q is not None:
+        if q is not None and trajectory.times[0] <= 0.0:  # a later first point is reached from q
             gap = np.abs(trajectory.positions[0] - q)
             i = int(np.argmax(gap))
             if gap[i] > self.start_tolerance:
@@ -126,10 +160,18 @@ class Controller:
                         f"measured position (start_tolerance {self.start_tolerance:g} rad)")
                 if self.on_start_error == "reject":
                     raise TrajectoryError(text + "; rejected (on_start_error = reject)")
-                warning = text + "; accepted: expect a step in the torque"
+                warnings.append(text + "; accepted: expect a step in the torque")
         self.trajectory = trajectory
         self.start = float(start)
-        return warning
+        self._start_now = start == 0.0 and now is None
+        if trajectory.times[0] > 0.0 and not self._start_now and q is not None:
+            self.trajectory = _from_state(trajectory, q, qd)
+        return "; ".join(warnings) or None
+
+    @property
+    def starts_on_next_update(self) -> bool:
+        """The trajectory was stamped 0 before any state: its time zero is the next update's."""
+        return self._start_now
 
     def restart(self) -> None:
         """Forget the held position (the plant restarted): the next state sets it again."""
@@ -146,6 +188,11 @@ class Controller:
         """The command for the measured state (q rad, qd rad/s, each (n,)) at sim time t s."""
         if self._hold is None:
             self._hold = np.array(q, dtype=float)
+        if self._start_now:  # a trajectory stamped 0 before any state: it starts now
+            self._start_now = False
+            self.start = t
+            if self.trajectory.times[0] > 0.0:
+                self.trajectory = _from_state(self.trajectory, q, qd)
         q_d, qd_d, qdd_d = self.reference(t)
         if self.law == "ctc":
             wrench = None if self._wrench is None else self._wrench(t)

@@ -10,6 +10,12 @@ import numpy as np
 
 LAWS = ("ctc", "pdg")
 MODES = ("lockstep", "realtime")
+# Documented upper ranges of the gains (the parameter schema's): far above any useful value
+# at the rates the suite runs; within them, the sampled-stability check decides.
+KP_MAX = 1e6
+KV_MAX = 1e4
+# a spectral radius of exactly 1 (Kp = 0: the position drifts) computes to 1 +- 1e-16
+MARGINAL = 1e-9
 
 
 class GainError(ValueError):
@@ -68,3 +74,43 @@ def sampled_pd_bounds(robot, q, kv, rate_hz: float, mode: str) -> list[tuple[int
     b = np.diag(robot.inertia(q))
     ratio = np.asarray(kv, dtype=float) / (rate_hz * b)
     return [(i, float(ratio[i]), bound) for i in range(len(b)) if ratio[i] >= bound]
+
+
+def sampled_spectral_radius(kp, kv, inertia, rate_hz: float, mode: str) -> np.ndarray:
+    """Per joint, the spectral radius of the sampled closed loop; > 1 means it diverges (= 1:
+    marginal, as with Kp = 0, where the position is left to drift).
+
+    Each joint is the double integrator m x'' = u under u = -(Kp x + Kv x') held over each
+    period T = 1 / rate_hz (x = -e). m = B_ii for PD+G (its gains act on the torque); m = 1
+    for CTC, whose B(q) multiplies the gains away when the model is exact. Lockstep: the
+    command from state k acts over period k; realtime: over period k + 1 (one period of
+    delay, the previous command kept as a third state). For Kp = 0 this reduces to the
+    bounds of ``sampled_pd_bounds`` (Kv T / m < 2, < 1).
+    """
+    period = 1.0 / rate_hz
+    a = np.array([[1.0, period], [0.0, 1.0]])
+    b = np.array([period * period / 2.0, period])
+    radii = []
+    for p, d, m in zip(np.asarray(kp, float), np.asarray(kv, float), np.asarray(inertia, float)):
+        gain = np.array([p, d]) / m
+        if mode == "lockstep":
+            closed = a - np.outer(b, gain)
+        else:  # z = [x, x', u_{k-1}]: x_{k+1} = A x_k + b u_{k-1}, u_k = -K x_k
+            closed = np.zeros((3, 3))
+            closed[:2, :2] = a
+            closed[:2, 2] = b
+            closed[2, :2] = -gain
+        radii.append(float(np.max(np.abs(np.linalg.eigvals(closed)))))
+    return np.array(radii)
+
+
+def unstable_joints(robot, law: str, kp, kv, rate_hz: float, mode: str, q=None) -> list[tuple[int, float]]:
+    """[(joint index, spectral radius)] of every joint whose sampled loop diverges under these
+    gains (see ``sampled_spectral_radius``; PD+G with B_ii of the controller's model at q,
+    default zeros)."""
+    if law == "ctc":
+        inertia = np.ones(robot.n)
+    else:
+        inertia = np.diag(robot.inertia(np.zeros(robot.n) if q is None else q))
+    radii = sampled_spectral_radius(kp, kv, inertia, rate_hz, mode)
+    return [(i, float(r)) for i, r in enumerate(radii) if r > 1.0 + MARGINAL]

@@ -15,6 +15,7 @@ import numpy as np
 from arm_control.controller import Controller
 from arm_control.reference import JointTrajectory
 from arm_sim.disturbance import Disturbance, FlangeWrench
+from arm_sim.loop import SteppingPolicy
 from arm_sim.plant import Plant, PlantDivergence, seconds, step_time_ns
 
 
@@ -83,8 +84,7 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
     if trajectory is not None:
         start = seconds(int(round(trajectory_start * 1e9)))
         controller.set_trajectory(trajectory, start, plant.q)
-    if command_delay not in (0, 1):
-        raise ValueError(f"command_delay: expected 0 or 1, got {command_delay!r}")
+    policy = SteppingPolicy(plant, command_delay=command_delay)
     if hold not in ("zoh", "continuous"):
         raise ValueError(f"hold: expected 'zoh' or 'continuous', got {hold!r}")
     if hold == "continuous" and (command_delay or integrator != "rk4"):
@@ -95,17 +95,12 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
     t = np.empty(steps)
     rows = {key: np.empty((steps, n)) for key in
             ("q", "qd", "tau_applied", "tau_command", "q_d", "qd_d", "qdd_d")}
-    pending = np.zeros(n)
     divergence = None
     done = steps
     for k in range(steps):
         t_k = seconds(step_time_ns(k, rate_hz))
         q, qd = plant.q, plant.qd
         out = controller.update(t_k, q, qd)
-        if command_delay:
-            applied_command, pending = pending, out.tau
-        else:
-            applied_command = out.tau
         t[k] = t_k
         rows["q"][k] = q
         rows["qd"][k] = qd
@@ -113,14 +108,18 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
         rows["q_d"][k] = out.q_d
         rows["qd_d"][k] = out.qd_d
         rows["qdd_d"][k] = out.qdd_d
-        try:
-            if hold == "continuous":
+        if hold == "continuous":
+            try:
                 rows["tau_applied"][k] = plant.step_continuous(law_of_state)
-            else:
-                rows["tau_applied"][k] = plant.step(applied_command)
-        except PlantDivergence as error:
-            rows["tau_applied"][k] = plant.last_tau
-            divergence = error
+                continue
+            except PlantDivergence as error:
+                rows["tau_applied"][k] = plant.last_tau
+                divergence = error
+        else:
+            outcome = policy.step(out.tau)  # every state is answered: no timeout in process
+            rows["tau_applied"][k] = outcome.tau
+            divergence = outcome.divergence
+        if divergence is not None:
             done = k + 1
             break
     return LoopResult(t[:done], *(rows[key][:done] for key in

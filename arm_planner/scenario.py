@@ -41,7 +41,8 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from arm_model import IKError, Robot, config_dir
+from arm_model import IKError, Robot
+from arm_model.paths import ConfigFileNotFound, resolve_config_path
 from arm_model.yamlcheck import Reader
 from arm_planner.cartesian import PROFILES, WRIST_MARGIN_RAD, CartesianPath
 from arm_planner.errors import ScenarioError
@@ -105,18 +106,14 @@ def resolve(path_or_name: str | Path) -> Path:
     text = str(path_or_name)
     if not text:
         raise ScenarioError("scenario: expected a file path or a scenario name, got ''")
-    path = Path(text).expanduser()
-    if path.is_absolute():
-        candidates = [path]
-    elif path.suffix == "" and len(path.parts) == 1:
-        candidates = [config_dir() / "scenarios" / f"{text}.yaml"]
-    else:
-        candidates = [config_dir() / path, Path.cwd() / path]
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    raise ScenarioError(f"{text}: scenario file not found (looked for "
-                        f"{', '.join(str(c) for c in candidates)})")
+    path = Path(text)
+    if not path.is_absolute() and path.suffix == "" and len(path.parts) == 1:
+        text = str(Path("scenarios") / f"{text}.yaml")
+    try:
+        return resolve_config_path(text)
+    except ConfigFileNotFound as error:
+        raise ScenarioError(f"{path_or_name}: scenario file not found (looked for "
+                            f"{error.places})") from None
 
 
 def load_scenario(path_or_name: str | Path, robot: Robot | None = None) -> Scenario:

@@ -118,6 +118,10 @@ class Plant:
         return seconds(self.time_ns)
 
     # -- inputs -------------------------------------------------------------
+    def saturates(self, command: np.ndarray) -> bool:
+        """Whether ``command`` (n,) N m exceeds an effort limit (and so is clipped)."""
+        return self._limited and bool((np.abs(command) > self.effort_limits).any())
+
     def applied_torque(self, command: np.ndarray) -> np.ndarray:
         """tau_k = sat(command) + d(t_k), (n,) N m. Advances a noise disturbance by one draw."""
         if self._limited:

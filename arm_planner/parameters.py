@@ -1,0 +1,26 @@
+"""``arm_planner``'s parameters: the schema the node declares, validates and documents."""
+from arm_planner.spline import SPLINE_TYPES
+from arm_ros.params import READERS, Param
+
+SCHEMA = (
+    Param("scenario_file", "str", "scenarios/pick_place.yaml",
+          "scenario YAML (see the file rule) or a bare name (step); '' = serve replans only"),
+    Param("spline", "str", "clamped",
+          "clamped (at rest at both ends) | natural (the paper's: zero end accelerations)",
+          choices=SPLINE_TYPES),
+    Param("points_per_segment", "int", 10, "via-point steps per Cartesian segment", low=1,
+          high=10_000),
+    Param("robot_description_file", "str", "", "robot YAML; '' = config/robot.yaml"),
+    Param("start_delay", "float", 0.0,
+          "the scenario's time zero: its trajectory's header.stamp (0 = start on receipt, as "
+          "joint_trajectory_controller)", unit="s", low=0.0),
+    Param("replan_lead", "float", 0.1,
+          "a replan starts this long after the /joint_states stamp it plans from", unit="s",
+          low=0.0),
+    Param("state_timeout", "float", 1.0,
+          "a replan waits this long for /joint_states, then is rejected", unit="s", low=0.0,
+          low_open=True),
+    Param("wait_for_readers", "str[]", [],
+          "publish the scenario once these nodes (a recorder) read the trajectory and the "
+          "planned path ([] = at once)", **READERS),
+)

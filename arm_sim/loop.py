@@ -1,0 +1,83 @@
+"""The simulator's stepping policy, ROS-free: what one control period does with the command that
+answered the current state, or with none when it did not come in time.
+
+The simulator node (commands over DDS) and the in-process runner (``arm_motion.inproc``,
+commands from a function call) both step through ``SteppingPolicy.step``, so a lockstep run
+over DDS equals the in-process one by construction: the transports only move arrays.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arm_sim.plant import Plant, PlantDivergence
+
+MODES = ("lockstep", "realtime")
+TIMEOUT_POLICIES = ("hold", "zero")
+DIVERGENCE_POLICIES = ("exit", "freeze")
+
+
+@dataclass
+class StepOutcome:
+    """One period: tau (n,) N m applied over it (the plant's last torque when it diverged);
+    divergence: the PlantDivergence that stopped it, else None (the state is then unchanged);
+    timeout_started / resumed: the first period of a run of missing answers, and the first
+    answered one after it (each worth one log line); saturated: the command was clipped at an
+    effort limit."""
+
+    tau: np.ndarray
+    divergence: PlantDivergence | None = None
+    timeout_started: bool = False
+    resumed: bool = False
+    saturated: bool = False
+
+
+class SteppingPolicy:
+    """Answer matching's other half: which torque each period gets, and the plant's step.
+
+    plant: the ``Plant`` to step. on_timeout: ``hold`` (keep the last command) or ``zero``
+    when a period has no answer. command_delay: 0 (the answer to state k acts over period k,
+    lockstep) or 1 (over period k + 1, with zero torque over period 0, as the realtime mode on
+    an idle machine). Counts the periods without an answer (``timeouts``).
+    """
+
+    def __init__(self, plant: Plant, on_timeout: str = "hold", command_delay: int = 0):
+        if on_timeout not in TIMEOUT_POLICIES:
+            raise ValueError(f"on_command_timeout: expected one of {list(TIMEOUT_POLICIES)}, "
+                             f"got {on_timeout!r}")
+        if command_delay not in (0, 1):
+            raise ValueError(f"command_delay: expected 0 or 1, got {command_delay!r}")
+        self.plant = plant
+        self.on_timeout = on_timeout
+        self.command_delay = command_delay
+        n = plant.robot.n
+        self.command = np.zeros(n)   # the command in force, N m
+        self._pending = np.zeros(n)  # with a delay: the command that acts next period
+        self.timeouts = 0
+        self.timed_out = False
+
+    def step(self, answer: np.ndarray | None) -> StepOutcome:
+        """One period from the plant's current state. answer: (n,) N m, the finite command
+        that answered this state, or None when none came in time."""
+        resumed = started = False
+        if answer is None:
+            self.timeouts += 1
+            started = not self.timed_out
+            self.timed_out = True
+            if self.on_timeout == "zero":
+                self.command[:] = 0.0
+        else:
+            resumed = self.timed_out
+            self.timed_out = False
+            self.command[:] = answer
+        if self.command_delay:
+            applied, self._pending = self._pending, self.command.copy()
+        else:
+            applied = self.command
+        saturated = self.plant.saturates(applied)
+        try:
+            tau = self.plant.step(applied)
+        except PlantDivergence as error:
+            return StepOutcome(self.plant.last_tau, error, started, resumed, saturated)
+        return StepOutcome(tau, None, started, resumed, saturated)

@@ -1,0 +1,61 @@
+"""``arm_simulator``'s parameters: the schema the node declares, validates and documents.
+None can change at run time."""
+from arm_sim.disturbance import DISTURBANCE_KINDS
+from arm_sim.integrate import INTEGRATORS
+from arm_sim.loop import DIVERGENCE_POLICIES, MODES, TIMEOUT_POLICIES
+from arm_ros.params import READERS, Param
+
+SCHEMA = (
+    Param("robot_description_file", "str", "", "the plant's robot YAML; '' = config/robot.yaml"),
+    Param("scenario_file", "str", "",
+          "start the arm where this scenario starts (the planner's scenario_file); '' = "
+          "initial_positions"),
+    Param("initial_positions", "float[]", [],
+          "initial joint positions ([] = the scenario's start, or zeros without one)",
+          unit="rad", per_joint=True),
+    Param("initial_velocities", "float[]", [], "initial joint velocities ([] = zeros)",
+          unit="rad/s", per_joint=True),
+    Param("rate_hz", "float", 1000.0, "control rate: the period is T = 1 / rate_hz", unit="Hz",
+          low=0.0, low_open=True, high=1e6),
+    Param("mode", "str", "lockstep",
+          "lockstep (each step waits for the command that answers its state) | realtime (wall "
+          "clock at rate_hz, newest command)", choices=MODES),
+    Param("duration", "float", 0.0, "sim time to run, then exit 0 (0 = forever)", unit="s",
+          low=0.0),
+    Param("on_command_timeout", "str", "hold",
+          "torque when no command comes in time: hold (the last one) | zero",
+          choices=TIMEOUT_POLICIES),
+    Param("command_timeout", "float", 0.5,
+          "lockstep: wall time to wait for an answer; realtime: oldest usable command",
+          unit="s", low=0.0, low_open=True),
+    Param("startup_timeout", "float", 30.0,
+          "wall time to wait for a controller (and wait_for_readers) before stepping anyway",
+          unit="s", low=0.0, low_open=True),
+    Param("stop_on_command_timeout", "bool", False,
+          "exit 1 after a command timeout instead of going on with on_command_timeout"),
+    Param("wait_for_readers", "str[]", [],
+          "start stepping once these nodes (a recorder) read /joint_states, besides the "
+          "controller", **READERS),
+    Param("integrator", "str", "rk4", "rk4 | dop853 (reference, slow)", choices=INTEGRATORS),
+    Param("substeps", "int", 1, "RK4 sub-steps per control period", low=1, high=10_000),
+    Param("divergence_velocity_factor", "float", 10.0,
+          "diverged when |qd| exceeds this times the joint's velocity limit", low=1.0,
+          low_open=True),
+    Param("on_divergence", "str", "exit",
+          "exit (code 1) | freeze (stay up, stop stepping)", choices=DIVERGENCE_POLICIES),
+    Param("stats_file", "str", "", "write the run's statistics here as JSON at exit ('' = no)"),
+    Param("disturbance_type", "str", "none",
+          "joint torque added to the command: none | step | sine | noise",
+          choices=DISTURBANCE_KINDS),
+    Param("disturbance_magnitude", "float[]", [0.0] * 6,
+          "amplitude per joint (standard deviation for noise)", unit="N m", per_joint=True),
+    Param("disturbance_start", "float", 0.0, "sim time the disturbance starts", unit="s",
+          low=0.0),
+    Param("disturbance_frequency", "float", 0.0, "frequency of the sine", unit="Hz", low=0.0),
+    Param("disturbance_seed", "int", 0, "seed of the noise generator", low=0),
+    Param("wrench", "float[]", [0.0] * 6,
+          "flange wrench F_e: [Fx, Fy, Fz, Mx, My, Mz], base frame, exerted by the flange on "
+          "the environment", unit="N, N m", length=6),
+    Param("wrench_start", "float", 0.0, "sim time the wrench starts", unit="s", low=0.0),
+    Param("wrench_stop", "float", 0.0, "sim time it stops (0 = never)", unit="s", low=0.0),
+)
