@@ -52,7 +52,7 @@ class ConfigFileNotFound(FileNotFoundError):
     def __init__(self, value: str, looked_in: list[Path]):
         self.value = value
         self.looked_in = looked_in
-        super().__init__(f"{value}: no such file (looked for {self.places})")
+        super().__init__(f"{value}: cannot read file: no such file (looked for {self.places})")
 
     @property
     def places(self) -> str:

@@ -20,16 +20,19 @@ import yaml
 
 from arm_model import Robot, config_file
 from arm_model.description import read_yaml
+from arm_model.paths import resolve_config_path
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_environment,
                                   share_one_cpu)
-from arm_motion.recorder import NODE_NAME as RECORDER
+from arm_motion.schemas import SCHEMAS
+from arm_ros import contract
+from arm_ros.params import check_all, defaults
 
 CONTROL_LAWS = ("ctc", "pdg")
 SPLINES = ("clamped", "natural")
 MODES = ("lockstep", "realtime")
 TRANSPORTS = ("dds", "inproc")
 HOLDS = ("zoh", "continuous")
-NODE_SECTIONS = ("arm_planner", "arm_controller", "arm_simulator")
+RECORDER = contract.RECORDER
 _START_TIMEOUT_S = 60.0  # wall s for a node to come up (first numba compile included)
 
 
@@ -95,59 +98,29 @@ class Prepared:
 
 
 def _description_path(value: str | None) -> Path:
-    if not value:
-        return config_file("robot.yaml")
-    path = Path(value).expanduser()
-    return path if path.is_absolute() or path.is_file() else config_file(value)
+    """A robot description option: the suite's file rule (``arm_model.paths``)."""
+    return resolve_config_path(value or "", "robot.yaml")
 
 
 def load_gains(path: str | None, n: int | None = None) -> dict:
-    """The ROS parameter file as {node section: parameters}; errors name the file and key.
-
-    With ``n`` (the controller model's joints) what the run itself reads from the file is
-    checked too, before any node starts (the nodes check every parameter again)."""
+    """The ROS parameter file as {node section: parameters}, each value checked against its
+    node's schema (``arm_motion.schemas``) and normalised (an int for a float becomes a float);
+    errors name the file, the node and the key, before any node starts. ``n``: the model's
+    joints, for the per-joint arrays."""
     source = Path(path).expanduser() if path else config_file("gains.yaml")
     data = read_yaml(source)
     if not isinstance(data, dict):
         raise ValueError(f"{source}: expected a mapping of node names to ros__parameters")
     sections = {}
     for node, body in data.items():
-        if node not in NODE_SECTIONS:
+        if node not in SCHEMAS:
             raise ValueError(f"{source}: {node}: expected one of the nodes "
-                             f"{', '.join(NODE_SECTIONS)}")
+                             f"{', '.join(SCHEMAS)}")
         if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
             raise ValueError(f"{source}: {node}.ros__parameters: expected a mapping")
-        sections[node] = dict(body["ros__parameters"])
-    if n is not None:
-        _check_run_parameters(sections, source, n)
+        sections[node] = check_all(SCHEMAS[node], body["ros__parameters"], n,
+                                   where=f"{source}: {node}.ros__parameters.")
     return sections
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _check_run_parameters(sections: dict, source: Path, n: int) -> None:
-    """Gains, rate and via-point count of a parameter file: ValueError naming file and key."""
-    from arm_control.laws import GainError, validate_gains
-    ctl = sections.get("arm_controller", {})
-    for key, default in (("kp", 900.0), ("kv", 60.0)):
-        value = ctl.get(key, [default] * n)
-        if not isinstance(value, list) or not all(_is_number(x) for x in value):
-            raise ValueError(f"{source}: arm_controller.ros__parameters.{key}: expected a list "
-                             f"of {n} numbers, got {value!r}")
-    try:
-        validate_gains(ctl.get("kp", [900.0] * n), ctl.get("kv", [60.0] * n), n)
-    except GainError as error:  # names kp or kv
-        raise ValueError(f"{source}: arm_controller.ros__parameters.{error}") from None
-    rate = sections.get("arm_simulator", {}).get("rate_hz", 1000.0)
-    if not (_is_number(rate) and np.isfinite(rate) and rate > 0):
-        raise ValueError(f"{source}: arm_simulator.ros__parameters.rate_hz: expected a rate > 0 "
-                         f"Hz, got {rate!r}")
-    points = sections.get("arm_planner", {}).get("points_per_segment", 1)
-    if not (isinstance(points, int) and not isinstance(points, bool) and points >= 1):
-        raise ValueError(f"{source}: arm_planner.ros__parameters.points_per_segment: expected an "
-                         f"integer >= 1, got {points!r}")
 
 
 def prepare(options: RunOptions) -> Prepared:
@@ -162,12 +135,14 @@ def prepare(options: RunOptions) -> Prepared:
     scenario_path = resolve(options.scenario)
     scenario = load_scenario(scenario_path, controller_robot)
     gains = load_gains(options.gains, controller_robot.n)
-    points = options.points_per_segment or int(
-        gains.get("arm_planner", {}).get("points_per_segment", DEFAULT_POINTS_PER_SEGMENT))
+    points = options.points_per_segment or gains.get("arm_planner", {}).get(
+        "points_per_segment", DEFAULT_POINTS_PER_SEGMENT)
     plan = make_plan(scenario, controller_robot, options.spline, points)
 
-    rate = float(gains.get("arm_simulator", {}).get("rate_hz", 1000.0))
-    parameters = {section: dict(gains.get(section, {})) for section in NODE_SECTIONS}
+    # every node's parameters: the schema's defaults, the file's values, then the run's own
+    parameters = {node: {**defaults(schema), **gains.get(node, {})}
+                  for node, schema in SCHEMAS.items()}
+    rate = parameters["arm_simulator"]["rate_hz"]
     parameters["arm_planner"].update(
         scenario_file=str(scenario_path), spline=options.spline, points_per_segment=points,
         robot_description_file=str(controller_path), start_delay=0.0,
@@ -231,14 +206,13 @@ def _run_inproc(prepared: Prepared):
     ctl = prepared.parameters["arm_controller"]
     result = run_closed_loop(
         prepared.plant_robot, prepared.controller_robot, law=prepared.options.controller,
-        kp=np.asarray(ctl.get("kp", [900.0] * prepared.plant_robot.n), dtype=float),
-        kv=np.asarray(ctl.get("kv", [60.0] * prepared.plant_robot.n), dtype=float),
+        kp=np.asarray(ctl["kp"], dtype=float), kv=np.asarray(ctl["kv"], dtype=float),
         trajectory=prepared.plan.trajectory, trajectory_start=0.0,
         # one step more than the duration: the simulator node also publishes (and the
         # controller answers) the state at t = duration
         rate_hz=float(sim["rate_hz"]), duration=float(sim["duration"]) + 1.0 / float(sim["rate_hz"]),
         initial_positions=np.asarray(sim["initial_positions"], dtype=float),
-        substeps=int(sim.get("substeps", 1)), hold=prepared.options.hold)
+        substeps=sim["substeps"], hold=prepared.options.hold)
     if result.divergence is not None:
         raise RunError(f"the plant diverged: {result.divergence}")
     # as /joint_states reports it: the torque applied over the period that just ended

@@ -38,8 +38,8 @@ _TYPES = {"bool": Parameter.Type.BOOL, "int": Parameter.Type.INTEGER,
           "float[]": Parameter.Type.DOUBLE_ARRAY, "str[]": Parameter.Type.STRING_ARRAY}
 
 
-_TYPE_WORDS = {"bool": "bool", "int": "integer", "float": "float", "str": "string",
-               "float[]": "list of double", "str[]": "list of string"}
+_TYPE_WORDS = {"bool": "a bool", "int": "an integer", "float": "a float", "str": "a string",
+               "float[]": "a list of double", "str[]": "a list of string"}
 
 
 class StartupError(ValueError):
@@ -103,9 +103,12 @@ def declare_schema(node, schema: Schema) -> dict:
                 node.set_descriptor(param.name, final)
             else:
                 value = node.declare_parameter(param.name, param.default, final).value
-        except InvalidParameterTypeException as error:
-            raise StartupError(f"{param.name}: expected a {_TYPE_WORDS[param.kind]} like "
-                               f"{param.default!r}, {param.expected()} ({error})") from None
+        except InvalidParameterTypeException:
+            # rclpy keeps the given value only in its overrides
+            given = getattr(node, "_parameter_overrides", {}).get(param.name)
+            shown = repr(given.value) if given is not None else "another type"
+            raise StartupError(f"{param.name}: expected {_TYPE_WORDS[param.kind]}, got {shown} "
+                               f"({param.expected()})") from None
         try:
             values[param.name] = param.check(list(value) if param.is_array else value)
         except ParameterError as error:

@@ -7,6 +7,7 @@ over DDS equals the in-process one by construction: the transports only move arr
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,3 +82,39 @@ class SteppingPolicy:
         except PlantDivergence as error:
             return StepOutcome(self.plant.last_tau, error, started, resumed, saturated)
         return StepOutcome(tau, None, started, resumed, saturated)
+
+
+class LatencyRecord:
+    """Latencies (s in, us out) counted in 1 us bins up to ``limit_us``, with the exact maximum.
+
+    Fixed memory: a realtime run of any length at 1 kHz must not grow the process (a list of
+    floats grows by ~32 MB an hour). Percentiles are exact to the bin: the upper edge of the
+    bin that holds the rank, never above the maximum.
+    """
+
+    def __init__(self, limit_us: int = 100_000):
+        self.limit = int(limit_us)
+        self.clear()
+
+    def clear(self) -> None:
+        self.counts = np.zeros(self.limit + 1, dtype=np.int64)  # pages touched only when used
+        self.count = 0
+        self.max_us = 0.0
+
+    def add(self, seconds: float) -> None:
+        us = seconds * 1e6
+        if us > self.max_us:
+            self.max_us = us
+        i = int(us)
+        self.counts[i if i < self.limit else self.limit] += 1
+        self.count += 1
+
+    def percentile(self, p: float) -> float:
+        """The p-th percentile (0 < p <= 100) in us; nan when nothing was recorded."""
+        if not self.count:
+            return float("nan")
+        if p >= 100.0:
+            return self.max_us
+        rank = max(1, math.ceil(p / 100.0 * self.count))
+        i = int(np.searchsorted(np.cumsum(self.counts), rank))
+        return min(float(i + 1), self.max_us)

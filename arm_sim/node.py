@@ -1,21 +1,23 @@
-"""``arm_simulator``: the plant as a ROS 2 node (thin adapter over arm_sim.plant).
+"""``arm_simulator``: the plant as a ROS 2 node (an adapter over arm_sim.plant and arm_sim.loop).
 
-Publishes /joint_states (sensor_msgs/JointState, reliable, depth 1: name, position rad,
-velocity rad/s, effort = the torque tau of eq. (30) applied over the period that just
-ended, N m, zero in the first state; stamped with sim time) and /clock; applies
-/effort_controller/commands (std_msgs/Float64MultiArray, one torque per joint in the
-plant's joint order, N m).
+Publishes /joint_states (effort = the torque applied over the period that just ended, zero in
+the first state; stamped with sim time), /clock while someone reads it, and the URDF on
+/robot_description; applies /effort_controller/commands (topics and QoS:
+``arm_ros.contract``; parameters: ``arm_sim.parameters``, all read-only).
 
-lockstep: publish state k, wait for the command that answers it (the first valid command
-received after the publish; up to startup_timeout for step 0, command_timeout later), then
-integrate step k. realtime: step on the wall clock at rate_hz with the newest command
-(zero-order hold), counting overruns, late answers and stale commands. Either way the
-node exits 0 once sim time reaches ``duration`` (0 = forever), after logging
-"duration reached".
+The initial state is published as soon as the node is up, and again every 0.2 s while the
+simulator waits (once, in its log, it says for whom and how long): for a controller (a
+reader of /joint_states that publishes commands) and the nodes of ``wait_for_readers``, at
+most ``startup_timeout`` s. lockstep: publish state k, wait for the command that answers it
+(the first valid command after the publish; ``command_timeout`` s), then step;
+realtime: step on the wall clock at rate_hz with the newest command, warn (throttled) while
+the loop falls behind, and log a summary at the end. Without an answer in time the policy
+of ``arm_sim.loop`` applies ``on_command_timeout``. The node exits 0 once sim time reaches
+``duration`` (0 = forever), 1 on a divergence (``on_divergence: exit``) or a timeout with
+``stop_on_command_timeout``.
 """
 from __future__ import annotations
 
-import functools
 import gc
 import json
 import math
@@ -23,161 +25,98 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from rclpy.duration import Duration
-from rclpy.experimental import EventsExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from arm_ros.nodeutil import (LatencyRecord, ReasonLog, StartupError, declare, float_list,
-                                 load_robot, reader_names, release, run_node,
-                                 unmatched_readers)
-from arm_sim.disturbance import DISTURBANCE_KINDS, Disturbance, FlangeWrench, InputError
-from arm_sim.integrate import INTEGRATORS
-from arm_sim.plant import Plant, PlantDivergence
+from arm_model.paths import ConfigFileNotFound
+from arm_model.urdf import robot_urdf
+from arm_ros import contract
+from arm_ros.node import (EXIT_FAILURE, POLL, ReasonLog, StartupError, SuiteNode, entry_point,
+                          load_robot)
+from arm_sim.disturbance import Disturbance, FlangeWrench, InputError
+from arm_sim.loop import LatencyRecord, SteppingPolicy
+from arm_sim.parameters import SCHEMA
+from arm_sim.plant import Plant
 
-MODES = ("lockstep", "realtime")
-TIMEOUT_POLICIES = ("hold", "zero")
-DIVERGENCE_POLICIES = ("exit", "freeze")
-RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-# Publisher history: a reliable writer keeping only the last sample drops what a slower
-# reader (a recorder) has not acknowledged yet when the lockstep loop bursts ahead.
-PUBLISHED = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # ~1 s at 1 kHz
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy's TimeSource
-POLL = 0.05  # s: longest blocking wait, so a signal is noticed promptly
-REPUBLISH = 0.2  # s: lockstep re-sends an unanswered state this often
+REPUBLISH = 0.2  # s: an unanswered state is published again this often
+BEHIND_WINDOW = 5.0  # s of wall time per "falling behind" check in realtime
+BEHIND_SHARE = 0.01  # warn when more than this share of a window's periods overran or was late
 
 
-def _choice(name: str, value: str, options) -> str:
-    if value not in options:
-        raise StartupError(f"{name}: expected one of {list(options)}, got {value!r}")
-    return value
+def _scenario_start(value: str, robot) -> list[float]:
+    """Joint positions rad where a scenario file starts (the planner's own reading of it)."""
+    from arm_planner.errors import ScenarioError
+    from arm_planner.scenario import load_scenario
+    try:
+        return [float(x) for x in load_scenario(value, robot).initial_positions]
+    except (ScenarioError, ConfigFileNotFound, ValueError) as error:
+        raise StartupError(f"scenario_file: {error}") from None
 
 
-def _positive(name: str, value: float, allow_zero: bool = False) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0 or (value == 0.0 and not allow_zero):
-        expected = ">= 0" if allow_zero else "> 0"
-        raise StartupError(f"{name}: expected a finite number {expected}, got {value!r}")
-    return value
+class Simulator(SuiteNode):
+    NAME = contract.SIMULATOR
+    SCHEMA = SCHEMA
 
+    def configure(self, v: dict) -> None:
+        robot = load_robot(v["robot_description_file"])
+        self.joint_values(v, robot.n)
+        n = robot.n
+        q0 = v["initial_positions"] or (_scenario_start(v["scenario_file"], robot)
+                                        if v["scenario_file"] else [0.0] * n)
+        try:
+            disturbance = Disturbance(kind=v["disturbance_type"],
+                                      magnitude=v["disturbance_magnitude"],
+                                      start=v["disturbance_start"],
+                                      frequency=v["disturbance_frequency"],
+                                      seed=v["disturbance_seed"], n=n)
+            wrench = FlangeWrench(v["wrench"], v["wrench_start"], v["wrench_stop"])
+            self.plant = Plant(robot, q0, v["initial_velocities"] or None, rate_hz=v["rate_hz"],
+                               integrator=v["integrator"], substeps=v["substeps"],
+                               disturbance=disturbance, wrench=wrench,
+                               velocity_factor=v["divergence_velocity_factor"])
+        except (InputError, ValueError) as error:
+            raise StartupError(str(error)) from None
+        self.policy = SteppingPolicy(self.plant, v["on_command_timeout"])
+        self.mode = v["mode"]
+        self.duration = v["duration"]
+        self.steps = int(round(self.duration * v["rate_hz"])) if self.duration else None
+        self.log.info(f"{robot.name} ({n} joints, {robot.source}), {self.mode} at "
+                      f"{v['rate_hz']:g} Hz, {v['integrator']} x{v['substeps']}, duration "
+                      f"{self.duration:g} s, from q = {np.round(self.plant.q, 6).tolist()} rad")
+        self._topics(robot)
+        # load the compiled dynamics now, not inside the first step
+        robot.forward_dynamics(self.plant.q, self.plant.qd, np.zeros(n), np.zeros(6))
 
-class Simulator:
-    """The node and its loop; ``run`` returns the process exit code."""
-
-    def __init__(self, context, stop):
-        self.stop = stop
-        self.node = rclpy.create_node("arm_simulator", context=context)
-        self.log = self.node.get_logger()
-        self._read_parameters()
-        n = self.plant.robot.n
-        self.names = list(self.plant.robot.joint_names)
-        self.command = np.zeros(n)
+    def _topics(self, robot) -> None:
+        n = robot.n
+        self.names = list(robot.joint_names)
         self.received = np.zeros(n)
         self.fresh = False        # a valid command arrived since the last state was published
         self.received_at = None   # perf_counter() of the newest valid command
         self.ever_commanded = False
         self.rejected = 0
-        self.reject_log = ReasonLog(self.log)
         self.answered = True
         self.published_at = 0.0
-        self.latencies = None  # LatencyRecord in realtime mode
+        self.latencies = LatencyRecord() if self.mode == "realtime" else None
         self.diverged = None
-        self.js_pub = self.node.create_publisher(JointState, "/joint_states", PUBLISHED)
-        self.clock_pub = self.node.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.cmd_sub = self.node.create_subscription(
-            Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
-        self.state_msg = JointState()
-        self.state_msg.name = self.names
-        self.state_msg.effort = [0.0] * n
+        self.saturated = 0
+        self.saturation_log = ReasonLog(self.log, level="warning")
+        self.js_pub = self.publisher(contract.JOINT_STATES, JointState)
+        self.clock_pub = self.publisher(contract.CLOCK_TOPIC, Clock)
+        self.cmd_sub = self.subscription(contract.COMMANDS, Float64MultiArray, self._on_command)
+        self.writers = [self.js_pub]
+        self.state_msg = JointState(name=self.names, effort=[0.0] * n)
         self.clock_msg = Clock()
         # the arm for robot_state_publisher and RViz, as the URDF of the plant's description
-        from arm_model.urdf import robot_urdf
-        self.description_pub = self.node.create_publisher(String, "/robot_description", LATCHED)
-        self.description_pub.publish(String(data=robot_urdf(self.plant.robot)))
-        self.executor = EventsExecutor(context=context)
-        self.executor.add_node(self.node)
-        # load the compiled dynamics now, not inside the first step
-        robot = self.plant.robot
-        robot.forward_dynamics(self.plant.q, self.plant.qd, np.zeros(n), np.zeros(6))
-
-    # -- parameters ---------------------------------------------------------
-    def _read_parameters(self):
-        # read once at start: none can change at run time (read-only)
-        decl = functools.partial(declare, self.node, read_only=True)
-        robot = load_robot(decl("robot_description_file", "", "plant's robot YAML; '' = "
-                                "config/robot.yaml, relative to config/"))
-        n = robot.n
-        rate = _positive("rate_hz", decl("rate_hz", 1000.0, "control rate, Hz"))
-        self.mode = _choice("mode", decl("mode", "lockstep", "lockstep | realtime"), MODES)
-        q0 = decl("initial_positions", [0.0] * n, "initial joint positions, rad")
-        qd0 = decl("initial_velocities", [], "initial joint velocities, rad/s ([] = 0)")
-        self.duration = _positive("duration", decl("duration", 0.0,
-                                                      "sim time to run, s (0 = forever)"), True)
-        self.policy = _choice("on_command_timeout", decl(
-            "on_command_timeout", "hold", "hold (last torque) | zero"), TIMEOUT_POLICIES)
-        self.command_timeout = _positive("command_timeout", decl(
-            "command_timeout", 0.5, "lockstep: wall s to wait for an answer; realtime: "
-            "oldest usable command, s"))
-        self.startup_timeout = _positive("startup_timeout", decl(
-            "startup_timeout", 30.0, "wall s to wait for the answer to the first state"))
-        self.wait_for_readers = reader_names(decl(
-            "wait_for_readers", [], "start only once these nodes (a recorder that must miss "
-            "nothing) read /joint_states, besides the controller", empty="string"),
-            "wait_for_readers")
-        self.stop_on_timeout = decl("stop_on_command_timeout", False,
-                                       "exit (code 2) instead of going on after a timeout")
-        integrator = _choice("integrator", decl("integrator", "rk4", "rk4 | dop853"),
-                             INTEGRATORS)
-        substeps = decl("substeps", 1, "integrator sub-steps per control period")
-        if substeps < 1:
-            raise StartupError(f"substeps: expected an integer >= 1, got {substeps}")
-        velocity_factor = decl("divergence_velocity_factor", 10.0,
-                                  "divergence when |qd| exceeds this x the velocity limit")
-        if not (math.isfinite(velocity_factor) and velocity_factor > 1.0):
-            raise StartupError(f"divergence_velocity_factor: expected a number > 1, "
-                               f"got {velocity_factor!r}")
-        self.on_divergence = _choice("on_divergence", decl(
-            "on_divergence", "exit", "exit (code 1) | freeze (stop stepping, stay up)"),
-            DIVERGENCE_POLICIES)
-        self.stats_file = decl("stats_file", "", "write run statistics as JSON here "
-                                  "at exit ('' = no)")
-        try:
-            disturbance = Disturbance(
-                kind=_choice("disturbance_type", decl("disturbance_type", "none",
-                                                         " | ".join(DISTURBANCE_KINDS)),
-                             DISTURBANCE_KINDS),
-                magnitude=decl("disturbance_magnitude", [0.0] * n,
-                                  "per joint N m (amplitude, or standard deviation for noise)"),
-                start=decl("disturbance_start", 0.0, "s"),
-                frequency=decl("disturbance_frequency", 0.0, "Hz (sine)"),
-                seed=decl("disturbance_seed", 0, "noise generator seed"), n=n)
-            wrench = FlangeWrench(decl("wrench", [0.0] * 6,
-                                          "[Fx, Fy, Fz, Mx, My, Mz] N, N m, base frame, exerted "
-                                          "by the flange on the environment"),
-                                  decl("wrench_start", 0.0, "s"),
-                                  decl("wrench_stop", 0.0, "s (0 = never)"))
-        except InputError as error:
-            raise StartupError(str(error)) from None
-        try:
-            self.plant = Plant(robot, float_list(q0), float_list(qd0) if qd0 else None,
-                               rate_hz=rate, integrator=integrator, substeps=substeps,
-                               disturbance=disturbance, wrench=wrench,
-                               velocity_factor=velocity_factor)
-        except ValueError as error:
-            raise StartupError(str(error)) from None
-        self.steps = int(round(self.duration * rate)) if self.duration else None
-        self.log.info(f"{robot.name} ({n} joints, {robot.source}), {self.mode} at {rate:g} Hz, "
-                      f"{integrator} x{substeps}, duration {self.duration:g} s")
+        self.description_pub = self.publisher(contract.ROBOT_DESCRIPTION, String)
+        self.description_pub.publish(String(data=robot_urdf(robot)))
 
     # -- messages -----------------------------------------------------------
     def _on_command(self, msg):
         data = msg.data
-        n = self.plant.robot.n
+        n = len(self.names)
         if len(data) != n:
             self._reject(f"data: expected {n} torques (N m) in the order {self.names}, "
                          f"got {len(data)} values")
@@ -199,8 +138,7 @@ class Simulator:
 
     def _reject(self, reason: str):
         self.rejected += 1
-        self.reject_log(f"/effort_controller/commands rejected: {reason}; the previous torque "
-                        f"stays")
+        self.reject(f"{contract.COMMANDS.name} rejected: {reason}; the previous torque stays")
 
     def _publish_state(self, tau_applied):
         time_ns = self.plant.time_ns
@@ -218,40 +156,69 @@ class Simulator:
             self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = sec, nanosec
             self.clock_pub.publish(self.clock_msg)
 
-    def _unmatched(self) -> list[str]:
-        """Who is still missing: the controller (someone reads the states and publishes
-        commands) and the nodes of wait_for_readers; [] once discovery is done."""
+    def _missing(self) -> list[str]:
+        """Who the start still waits for: a controller (someone reads the states and
+        publishes commands) and the nodes of wait_for_readers; [] once all are there."""
         missing = [] if (self.js_pub.get_subscription_count() > 0
                          and self.cmd_sub.get_publisher_count() > 0) else ["a controller"]
-        return missing + unmatched_readers(self.node, self.js_pub.topic_name,
-                                           self.wait_for_readers)
+        return missing + self.unmatched_readers(self.js_pub.topic_name,
+                                                self.values["wait_for_readers"])
 
-    def _wait_for_controller(self, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not self.stop and (missing := self._unmatched()):
-            if time.monotonic() > deadline:
-                self.log.warning(f"not matched within startup_timeout = "
-                                 f"{self.startup_timeout:g} s: {', '.join(missing)}; "
-                                 f"starting anyway")
+    def _spin_until(self, done, deadline: float) -> bool:
+        """Spin (re-publishing the unanswered state every REPUBLISH s) until ``done()`` or
+        the perf_counter ``deadline``; False on a timeout or a stop."""
+        republish = time.perf_counter() + REPUBLISH
+        while not done():
+            now = time.perf_counter()
+            if now >= deadline or self.stop:
                 return False
-            self.executor.spin_once(timeout_sec=POLL)
-        return not self.stop
+            self.spin(min(deadline - now, POLL))
+            if time.perf_counter() >= republish and not done():
+                republish = time.perf_counter() + REPUBLISH
+                self.js_pub.publish(self.state_msg)
+        return True
+
+    def _start(self) -> bool:
+        """Publish the initial state at once and keep it visible while waiting for the
+        controller and the named readers (at most startup_timeout s). True when they came."""
+        timeout = self.values["startup_timeout"]
+        deadline = time.perf_counter() + timeout
+        self._publish_state(np.zeros(len(self.names)))
+        missing = self._missing()
+        if missing:
+            topic = self.js_pub.topic_name
+            whom = [f"a controller (a node reading {topic} that publishes "
+                    f"{contract.COMMANDS.name})" if m == "a controller" else f"{m} reading {topic}"
+                    for m in missing]
+            self.log.info(f"published the initial state on {topic} (again every {REPUBLISH:g} s); "
+                          f"waiting up to startup_timeout = {timeout:g} s for "
+                          f"{' and '.join(whom)}")
+        if self._spin_until(lambda: not self._missing(), deadline):
+            if self.values["wait_for_readers"]:
+                self.js_pub.publish(self.state_msg)  # the named readers are there: state 0 again
+            return True
+        if not self.stop:
+            self.log.warning(f"not matched within startup_timeout = {timeout:g} s: "
+                             f"{', '.join(self._missing())}; starting anyway with "
+                             f"on_command_timeout = {self.policy.on_timeout} until a command "
+                             f"comes")
+        return False
 
     # -- loops ----------------------------------------------------------------
     def run(self) -> int:
-        self.latencies = LatencyRecord() if self.mode == "realtime" else None
-        self.late = self.overruns = self.stale = self.timeouts = 0
+        self.late = self.overruns = 0
         self.loop_end = None  # perf_counter() once duration is reached
         self.drain_s = 0.0    # wall s then spent waiting for the readers' acknowledgements
         self.drained = None   # whether every reader acknowledged every state within 1 s
         self.wall_start = time.perf_counter()
         gc.collect()
         gc.freeze()  # no collector stalls in the loop (the start-up objects are never freed)
-        if not self._wait_for_controller(self.startup_timeout) and self.stop:
+        matched = self._start()
+        if self.stop:
             return 0
         self.wall_start = time.perf_counter()  # the loop's own time, without discovery
         try:
-            code = self._lockstep() if self.mode == "lockstep" else self._realtime()
+            code = (self._lockstep if self.mode == "lockstep" else self._realtime)(matched)
         finally:
             self._write_stats()
         return code
@@ -270,154 +237,173 @@ class Simulator:
             return True
         return False
 
-    def _step(self, command) -> np.ndarray | None:
-        """Integrate one period; None after a divergence (logged)."""
-        try:
-            return self.plant.step(command)
-        except PlantDivergence as error:
-            self.log.error(f"{error}; the plant is stopped")
-            self.diverged = str(error)
+    def _step(self, answer) -> np.ndarray | None:
+        """One period through the stepping policy; the applied torque, None after a
+        divergence (logged). Saturation is said at most once a second."""
+        outcome = self.policy.step(answer)
+        if outcome.resumed and self.mode == "lockstep":
+            self.log.info(f"commands resumed at t = {self.plant.t:.6f} s")
+        if outcome.saturated:
+            self._report_saturation()
+        if outcome.divergence is not None:
+            self.log.error(f"{outcome.divergence}; the plant is stopped")
+            self.diverged = str(outcome.divergence)
             return None
+        return outcome.tau
 
-    def _lockstep(self) -> int:
-        tau = np.zeros(self.plant.robot.n)
-        timed_out = False
+    def _report_saturation(self) -> None:
+        """A command beyond an effort limit is applied clipped: said, at most once a second."""
+        self.saturated += 1
+        limits = self.plant.effort_limits
+        command = self.policy.command
+        i = int(np.argmax(np.abs(command) - limits))
+        self.saturation_log(f"command saturated: {self.names[i]} at its effort limit "
+                            f"{limits[i]:g} N m (commanded {command[i]:.6g} N m)")
+
+    def _lockstep(self, matched: bool) -> int:
+        tau = np.zeros(len(self.names))
+        # the answer to state 0 may take a controller's start (its trajectory, its compile);
+        # without a controller there is nobody to wait for
+        timeout = self.values["startup_timeout"] if matched else 0.0
+        first = True
         while not self.stop:
-            self._publish_state(tau)
+            if not first:
+                self._publish_state(tau)
+                timeout = self.values["command_timeout"]
+            first = False
             if self._finished():
                 return 0
-            timeout = self.startup_timeout if self.plant.k == 0 else self.command_timeout
-            if self._await_answer(timeout):
-                self.command[:] = self.received
-                if timed_out:
-                    self.log.info(f"commands resumed at t = {self.plant.t:.6f} s")
-                timed_out = False
-            elif self.stop:
+            answered = self._spin_until(lambda: self.fresh, time.perf_counter() + timeout)
+            if self.stop:
                 break
-            else:
-                self.timeouts += 1
-                if not timed_out:  # once per episode, not once per step
-                    self.log.warning(f"no command within {timeout:g} s at t = {self.plant.t:.6f} s;"
-                                     f" on_command_timeout = {self.policy}")
-                timed_out = True
-                if self.policy == "zero":
-                    self.command[:] = 0.0
-                if self.stop_on_timeout:
+            if not answered:
+                if not self.policy.timed_out:  # once per episode, not once per step
+                    self.log.warning(f"no command within {timeout:g} s at t = "
+                                     f"{self.plant.t:.6f} s; on_command_timeout = "
+                                     f"{self.policy.on_timeout}")
+                if self.values["stop_on_command_timeout"]:
                     self.log.error("stopping: stop_on_command_timeout is set")
-                    return 2
-            tau = self._step(self.command)
+                    return EXIT_FAILURE
+            tau = self._step(self.received.copy() if answered else None)
             if tau is None:
                 return self._diverged()
         return 0
 
-    def _await_answer(self, timeout: float) -> bool:
-        """Spin until a valid command arrives after the last publish, or ``timeout`` wall s.
-
-        While no answer comes the state is published again every REPUBLISH s: a controller
-        that matched late or restarted gets it (the controller answers each stamp once).
-        """
-        deadline = time.perf_counter() + timeout
-        republish = time.perf_counter() + REPUBLISH
-        while not self.fresh:
-            now = time.perf_counter()
-            if now >= deadline or self.stop:
-                return False
-            self.executor.spin_once(timeout_sec=min(deadline - now, POLL))
-            if not self.fresh and time.perf_counter() >= republish:
-                republish = time.perf_counter() + REPUBLISH
-                self.js_pub.publish(self.state_msg)
-        return True
-
-    def _realtime(self) -> int:
+    def _realtime(self, matched: bool) -> int:
         period = self.plant.dt
-        tau = np.zeros(self.plant.robot.n)
+        tau = np.zeros(len(self.names))
         stale_logged = False
-        # the wall clock starts once the controller has answered state 0 (or startup_timeout
-        # passed): a controller still loading must not find the arm already fallen
-        self._publish_state(tau)
-        if self._await_answer(self.startup_timeout):
-            self.command[:] = self.received
-        elif self.stop:
-            return 0
-        else:
-            self.log.warning(f"no answer to the first state within startup_timeout = "
-                             f"{self.startup_timeout:g} s; starting the clock anyway")
+        timeout = self.values["command_timeout"]
+        # the wall clock starts once the controller has answered state 0: a controller still
+        # loading must not find the arm already fallen
+        startup = self.values["startup_timeout"]
+        if not self._spin_until(lambda: self.fresh, time.perf_counter() + (startup if matched
+                                                                            else 0.0)):
+            if self.stop:
+                return 0
+            if matched:
+                self.log.warning(f"no answer to the first state within startup_timeout = "
+                                 f"{startup:g} s; starting the clock anyway")
         self.latencies.clear()
         tick = time.perf_counter()
+        window = (tick, 0, 0)  # (start, overruns, late) of the current "behind" window
         first = True
         while not self.stop:
             if not first:
                 self._publish_state(tau)
             first = False
             if self._finished():
+                self._summary()
                 return 0
             tick += period
             while not self.stop:
                 now = time.perf_counter()
                 if now >= tick:
                     break
-                self.executor.spin_once(timeout_sec=min(tick - now, POLL))
+                self.spin(min(tick - now, POLL))
             now = time.perf_counter()
             if now - tick > period:  # a whole period lost: count it, do not try to catch up
                 self.overruns += 1
                 tick = now
             if not self.answered:
                 self.late += 1
-            if self.ever_commanded and now - self.received_at <= self.command_timeout:
-                self.command[:] = self.received
-                if stale_logged:
-                    self.log.info(f"fresh commands again at t = {self.plant.t:.6f} s")
+            if now - window[0] >= BEHIND_WINDOW:
+                window = self._behind(window, now)
+            fresh = self.ever_commanded and now - self.received_at <= timeout
+            if fresh and stale_logged:
+                self.log.info(f"fresh commands again at t = {self.plant.t:.6f} s")
                 stale_logged = False
-            else:
-                self.stale += 1
-                if self.ever_commanded and not stale_logged:
-                    self.log.warning(f"newest command older than command_timeout = "
-                                     f"{self.command_timeout:g} s at t = {self.plant.t:.6f} s; "
-                                     f"on_command_timeout = {self.policy}")
-                    stale_logged = True
-                    if self.stop_on_timeout:
-                        self.log.error("stopping: stop_on_command_timeout is set")
-                        return 2
-                if self.policy == "zero":
-                    self.command[:] = 0.0
-            tau = self._step(self.command)
+            elif not fresh and self.ever_commanded and not stale_logged:
+                self.log.warning(f"newest command older than command_timeout = {timeout:g} s at "
+                                 f"t = {self.plant.t:.6f} s; on_command_timeout = "
+                                 f"{self.policy.on_timeout}")
+                stale_logged = True
+                if self.values["stop_on_command_timeout"]:
+                    self.log.error("stopping: stop_on_command_timeout is set")
+                    self._summary()
+                    return EXIT_FAILURE
+            tau = self._step(self.received.copy() if fresh else None)
             if tau is None:
+                self._summary()
                 return self._diverged()
+        self._summary()
         return 0
 
+    def _behind(self, window, now):
+        """Warn when the last window's overruns or late commands passed BEHIND_SHARE of its
+        periods; the next window starts now."""
+        start, overruns, late = window
+        periods = (now - start) * self.values["rate_hz"]
+        lost, slow = self.overruns - overruns, self.late - late
+        if periods > 0 and max(lost, slow) > BEHIND_SHARE * periods:
+            self.log.warning(f"realtime loop behind its {self.values['rate_hz']:g} Hz: in the last "
+                             f"{now - start:.1f} s, {lost} periods overran (> 1 period late) and "
+                             f"{slow} commands came after their period")
+        return now, self.overruns, self.late
+
+    def _summary(self) -> None:
+        """One line at the end of a realtime run: what the stats file holds, in the log."""
+        wall = (self.loop_end or time.perf_counter()) - self.wall_start
+        k = self.plant.k
+        lat = self.latencies
+        latency = (f"; latency state -> command p50 {lat.percentile(50):.0f} us, p99 "
+                   f"{lat.percentile(99):.0f} us, max {lat.percentile(100):.0f} us"
+                   if lat.count else "")
+        self.log.info(f"realtime summary: {k} steps in {wall:.3f} s wall ({k / wall if wall else 0:.0f}"
+                      f" Hz achieved of {self.values['rate_hz']:g} Hz); {self.overruns} overruns, "
+                      f"{self.late} late commands, {self.policy.timeouts} stale periods, "
+                      f"{self.rejected} rejected{latency}")
+
     def _diverged(self) -> int:
-        if self.on_divergence == "exit":
-            return 1
+        if self.values["on_divergence"] == "exit":
+            return EXIT_FAILURE
         while not self.stop:  # freeze: stay up, publish nothing more
-            self.executor.spin_once(timeout_sec=POLL)
+            self.spin()
         return 0
 
     def _write_stats(self):
-        if not self.stats_file:
+        path = self.values["stats_file"]
+        if not path:
             return
         latencies = self.latencies
         answers = latencies.count if latencies is not None else 0
         end = self.loop_end if self.loop_end is not None else time.perf_counter()
+        lockstep = self.mode == "lockstep"
         stats = {"mode": self.mode, "steps": self.plant.k,
                  "loop_wall_s": end - self.wall_start, "drain_s": self.drain_s,
                  "drained": self.drained,
-                 "timeouts": self.timeouts, "late": self.late, "overruns": self.overruns,
-                 "stale": self.stale, "rejected": self.rejected, "diverged": self.diverged,
-                 "answers": answers}
+                 "timeouts": self.policy.timeouts if lockstep else 0, "late": self.late,
+                 "overruns": self.overruns, "stale": 0 if lockstep else self.policy.timeouts,
+                 "rejected": self.rejected, "saturated": self.saturated,
+                 "diverged": self.diverged, "answers": answers}
         if answers:
             stats.update({f"latency_{k}_us": latencies.percentile(p)
                           for k, p in (("p50", 50), ("p99", 99), ("max", 100))})
-        with open(self.stats_file, "w") as handle:
+        with open(path, "w") as handle:
             json.dump(stats, handle, indent=1)
 
-    def destroy(self):
-        release(self.node, self.executor, (self.js_pub,))
 
-
-def main(args=None) -> int:
-    """Console script: 0 when done or signalled, 2 on a start-up error (see run_node)."""
-    return run_node("arm_simulator", Simulator, args)
-
+main = entry_point(Simulator)
 
 if __name__ == "__main__":
     sys.exit(main())

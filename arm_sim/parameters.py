@@ -7,12 +7,12 @@ from arm_ros.params import READERS, Param
 
 SCHEMA = (
     Param("robot_description_file", "str", "", "the plant's robot YAML; '' = config/robot.yaml"),
-    Param("scenario_file", "str", "",
-          "start the arm where this scenario starts (the planner's scenario_file); '' = "
-          "initial_positions"),
+    Param("scenario_file", "str", "scenarios/pick_place.yaml",
+          "start the arm where this scenario starts (give the planner's scenario_file); '' = "
+          "at zero"),
     Param("initial_positions", "float[]", [],
-          "initial joint positions ([] = the scenario's start, or zeros without one)",
-          unit="rad", per_joint=True),
+          "initial joint positions; [] = where scenario_file starts", unit="rad",
+          per_joint=True),
     Param("initial_velocities", "float[]", [], "initial joint velocities ([] = zeros)",
           unit="rad/s", per_joint=True),
     Param("rate_hz", "float", 1000.0, "control rate: the period is T = 1 / rate_hz", unit="Hz",

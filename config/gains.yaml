@@ -1,61 +1,129 @@
-# ROS 2 parameter file of the suite (ros2 run ... --ros-args --params-file config/gains.yaml).
-# SI units and radians. Paths are absolute or relative to this config/ folder; "" = default.
+# ROS 2 parameter file of the suite, generated from the nodes' schemas
+# (python -m arm_motion.schemas gains > config/gains.yaml; test/test_architecture.py
+# holds it to them): every parameter with its default. SI units and radians;
+# file parameters follow one rule: '' = the default, absolute as given, relative
+# against config/ if the file is there, else against the working directory.
+#   ros2 run arm_motion <node> --ros-args --params-file config/gains.yaml
+
 arm_planner:
   ros__parameters:
-    scenario_file: scenarios/pick_place.yaml   # or a bare name (step); "" = replans only
-    spline: clamped                # clamped (at rest at both ends) | natural (paper: qdd = 0)
-    points_per_segment: 10         # via-point steps per Cartesian segment
+    # scenario YAML (see the file rule) or a bare name (step); '' = serve replans only
+    scenario_file: scenarios/pick_place.yaml
+    # clamped (at rest at both ends) | natural (the paper's: zero end accelerations)
+    spline: clamped
+    # via-point steps per Cartesian segment; [1, 10000]
+    points_per_segment: 10
+    # robot YAML; '' = config/robot.yaml
     robot_description_file: ""
-    start_delay: 0.0               # s, sim time of the initial trajectory's time zero
-    replan_lead: 0.1               # s, a replan starts this long after the /joint_states it uses
-    state_timeout: 1.0             # s, a replan waits this long for /joint_states, then rejects
-    wait_for_readers: []           # publish the plan once these nodes read it ([] = at once)
+    # the scenario's time zero: its trajectory's header.stamp (0 = start on receipt, as
+    #   joint_trajectory_controller); [s]; [0, inf]
+    start_delay: 0.0
+    # a replan starts this long after the /joint_states stamp it plans from; [s]; [0, inf]
+    replan_lead: 0.1
+    # a replan waits this long for /joint_states, then is rejected; [s]; (0, inf]
+    state_timeout: 1.0
+    # publish the scenario once these nodes (a recorder) read the trajectory and the planned
+    #   path ([] = at once)
+    wait_for_readers: []
 
 arm_controller:
   ros__parameters:
-    control_law: ctc               # ctc (eq. 42) | pdg (eq. 44)
-    # CTC: Kp = w^2 (1/s^2), Kv = 2 w (1/s), w = 30 rad/s critically damped (paper sec. 5);
-    # PD+G: the same numbers act as N m/rad and N m s/rad on each joint's own inertia
+    # the controller's own robot YAML (give a wrong one on purpose); '' = config/robot.yaml
+    robot_description_file: ""
+    # ctc (eq. 42) | pdg (eq. 44); run time
+    control_law: ctc
+    # proportional gains: CTC Kp = w^2 (1/s^2), PD+G N m/rad; a change must keep the sampled
+    #   loop stable; [1/s^2 | N m/rad]; [0, 1e+06]; run time
     kp: [900.0, 900.0, 900.0, 900.0, 900.0, 900.0]
+    # derivative gains: CTC Kv = 2 w (1/s), PD+G N m s/rad; a change must keep the sampled loop
+    #   stable; [1/s | N m s/rad]; [0, 10000]; run time
     kv: [60.0, 60.0, 60.0, 60.0, 60.0, 60.0]
-    robot_description_file: ""     # the controller's own model: give a wrong one on purpose
-    joints: [joint1, joint2, joint3, joint4, joint5, joint6]   # order of the commands
-    gravity_compensation: true     # PD+G's G(q) term (false = plain PD)
-    publish_state: true            # /arm_controller/controller_state/{reference,error,output}
-    wait_for_trajectory: false     # true: no command before the first trajectory
-    wait_for_readers: []           # answer once these nodes (a recorder) read the commands
-    state_timeout: 1.0             # s without a valid /joint_states: stop commanding, say so
-    start_tolerance: 0.1           # rad, first trajectory point vs measured position
-    on_start_error: accept         # accept (logged warning) | reject
-    rate_hz: 1000.0                # the loop's rate and mode, for PD+G's sampled stability
-    loop_mode: lockstep            #   check Kv T / B_ii < 2 (lockstep) or < 1 (realtime)
-    on_sampling_bound: warn        # warn | refuse (exit 2)
-    wrench: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # N, N m, base frame, flange on environment,
-    wrench_start: 0.0              #   that CTC's N includes (zeros = not told); s
-    wrench_stop: 0.0               # s, 0 = never
+    # order of the commands and controller-state arrays: a permutation of the model's joints
+    joints: [joint1, joint2, joint3, joint4, joint5, joint6]
+    # PD+G's G(q) term (false = plain PD); run time
+    gravity_compensation: true
+    # publish /arm_controller/controller_state/{reference,error,output}; run time
+    publish_state: true
+    # no command before the first trajectory
+    wait_for_trajectory: false
+    # answer states only once these nodes (a recorder) read the commands and the controller-
+    #   state topics, besides the simulator ([] = the simulator only)
+    wait_for_readers: []
+    # wall time without a valid /joint_states after which the controller says it has stopped
+    #   commanding (0 = never); [s]; [0, inf]
+    state_timeout: 1.0
+    # largest accepted gap between a trajectory's first point and the measured position; [rad];
+    #   [0, inf]
+    start_tolerance: 0.1
+    # accept (with a warning) | reject a trajectory that starts farther than start_tolerance
+    on_start_error: accept
+    # the loop's rate, for the sampled-stability check; [Hz]; (0, 1e+06]
+    rate_hz: 1000.0
+    # lockstep | realtime (the command acts one period late): for the sampled-stability check
+    loop_mode: lockstep
+    # at start, warn | refuse (exit 2) when the gains make the sampled loop unstable (PD+G's Kv
+    #   T / B_ii bound); a run-time change beyond it is always refused
+    on_sampling_bound: warn
+    # flange wrench F_e that CTC's N includes: [Fx, Fy, Fz, Mx, My, Mz], base frame, exerted by
+    #   the flange on the environment (zeros = not told); [N, N m]
+    wrench: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # sim time the told wrench starts; [s]; [0, inf]
+    wrench_start: 0.0
+    # sim time it stops (0 = never); [s]; [0, inf]
+    wrench_stop: 0.0
 
 arm_simulator:
   ros__parameters:
-    rate_hz: 1000.0                # control period T = 1 / rate_hz
-    mode: lockstep                 # lockstep | realtime
-    initial_positions: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # rad (initial_velocities: rad/s)
-    duration: 0.0                  # s of sim time, 0 = forever; exits 0 when reached
-    on_command_timeout: hold       # hold (last torque) | zero
-    command_timeout: 0.5           # s: lockstep wait per step; realtime oldest usable command
-    startup_timeout: 30.0          # s: lockstep wait for the answer to step 0
-    stop_on_command_timeout: false # true: exit 2 on a timeout instead of going on
-    wait_for_readers: []           # start once these nodes (a recorder) read /joint_states
-    robot_description_file: ""     # the plant's model
-    integrator: rk4                # rk4 | dop853 (reference, slow)
-    substeps: 1                    # RK4 sub-steps per period
-    divergence_velocity_factor: 10.0   # diverged when |qd| > this x the velocity limit
-    on_divergence: exit            # exit (code 1) | freeze (stay up, stop stepping)
-    stats_file: ""                 # JSON run statistics at exit ("" = none)
-    disturbance_type: none         # none | step | sine | noise (torque added to the command)
-    disturbance_magnitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # N m (std dev for noise)
-    disturbance_start: 0.0         # s
-    disturbance_frequency: 0.0     # Hz (sine)
-    disturbance_seed: 0            # noise generator seed
-    wrench: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # flange wrench F_e: N, N m, base frame,
-    wrench_start: 0.0              #   exerted by the flange on the environment; s
-    wrench_stop: 0.0               # s, 0 = never
+    # the plant's robot YAML; '' = config/robot.yaml
+    robot_description_file: ""
+    # start the arm where this scenario starts (give the planner's scenario_file); '' = at zero
+    scenario_file: scenarios/pick_place.yaml
+    # initial joint positions; [] = where scenario_file starts; [rad]
+    initial_positions: []
+    # initial joint velocities ([] = zeros); [rad/s]
+    initial_velocities: []
+    # control rate: the period is T = 1 / rate_hz; [Hz]; (0, 1e+06]
+    rate_hz: 1000.0
+    # lockstep (each step waits for the command that answers its state) | realtime (wall clock
+    #   at rate_hz, newest command)
+    mode: lockstep
+    # sim time to run, then exit 0 (0 = forever); [s]; [0, inf]
+    duration: 0.0
+    # torque when no command comes in time: hold (the last one) | zero
+    on_command_timeout: hold
+    # lockstep: wall time to wait for an answer; realtime: oldest usable command; [s]; (0, inf]
+    command_timeout: 0.5
+    # wall time to wait for a controller (and wait_for_readers) before stepping anyway; [s]; (0,
+    #   inf]
+    startup_timeout: 30.0
+    # exit 1 after a command timeout instead of going on with on_command_timeout
+    stop_on_command_timeout: false
+    # start stepping once these nodes (a recorder) read /joint_states, besides the controller
+    wait_for_readers: []
+    # rk4 | dop853 (reference, slow)
+    integrator: rk4
+    # RK4 sub-steps per control period; [1, 10000]
+    substeps: 1
+    # diverged when |qd| exceeds this times the joint's velocity limit; (1, inf]
+    divergence_velocity_factor: 10.0
+    # exit (code 1) | freeze (stay up, stop stepping)
+    on_divergence: exit
+    # write the run's statistics here as JSON at exit ('' = no)
+    stats_file: ""
+    # joint torque added to the command: none | step | sine | noise
+    disturbance_type: none
+    # amplitude per joint (standard deviation for noise); [N m]
+    disturbance_magnitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # sim time the disturbance starts; [s]; [0, inf]
+    disturbance_start: 0.0
+    # frequency of the sine; [Hz]; [0, inf]
+    disturbance_frequency: 0.0
+    # seed of the noise generator; [0, inf]
+    disturbance_seed: 0
+    # flange wrench F_e: [Fx, Fy, Fz, Mx, My, Mz], base frame, exerted by the flange on the
+    #   environment; [N, N m]
+    wrench: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # sim time the wrench starts; [s]; [0, inf]
+    wrench_start: 0.0
+    # sim time it stops (0 = never); [s]; [0, inf]
+    wrench_stop: 0.0

@@ -5,18 +5,21 @@
 Launch arguments:
   controller  ctc | pdg               -> arm_controller's control_law
   scenario    a name (pick_place, step: config/scenarios/<name>.yaml) or a YAML file path
-              (absolute, or relative to the package's config/ folder) -> arm_planner's
-              scenario_file
+              (absolute, or relative to the package's config/ folder) -> arm_planner's and
+              arm_simulator's scenario_file (the simulator starts the arm where it starts)
   mode        lockstep | realtime     -> arm_simulator's mode
-Anything not given keeps the value of config/gains.yaml, except what the scenario decides:
-the simulator starts the arm where the scenario starts (initial_positions) and runs for the
-planned duration, and the controller waits for the planned trajectory before it acts.
+  duration    sim time s to run; '' (default) = the scenario's planned duration; 0 = forever
+Anything not given keeps the value of config/gains.yaml. The controller waits for the
+planned trajectory before it acts. The launch ends when the simulator does (its duration
+reached, or it failed), unless duration:=0.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -34,36 +37,44 @@ def _nodes(context):
     # Resolved at launch time so that the scenario argument can be a name or a path.
     params_file = os.path.join(get_package_share_directory(PACKAGE), "config", "gains.yaml")
     controller = LaunchConfiguration("controller").perform(context)
-    scenario = LaunchConfiguration("scenario").perform(context)
+    scenario = scenario_file(LaunchConfiguration("scenario").perform(context))
     mode = LaunchConfiguration("mode").perform(context)
-    start, duration = scenario_start(scenario_file(scenario), params_file)
+    given = LaunchConfiguration("duration").perform(context)
+    duration = planned_duration(scenario, params_file) if given == "" else float(given)
     # A parameter dictionary after the file overrides the file's value for that node.
-    return [
+    simulator = Node(package=PACKAGE, executable="simulator", name="arm_simulator",
+                     output="screen",
+                     parameters=[params_file, {"mode": mode, "scenario_file": scenario,
+                                               "duration": duration}])
+    actions = [
         Node(package=PACKAGE, executable="planner", name="arm_planner", output="screen",
-             parameters=[params_file, {"scenario_file": scenario_file(scenario)}]),
+             parameters=[params_file, {"scenario_file": scenario}]),
         Node(package=PACKAGE, executable="controller", name="arm_controller", output="screen",
              parameters=[params_file, {"control_law": controller, "wait_for_trajectory": True}]),
-        Node(package=PACKAGE, executable="simulator", name="arm_simulator", output="screen",
-             parameters=[params_file, {"mode": mode, "initial_positions": start,
-                                       "duration": duration}]),
+        simulator,
     ]
+    if duration > 0.0:  # the run ends with the simulator: end the planner and controller too
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=simulator,
+            on_exit=[EmitEvent(event=Shutdown(reason="arm_simulator ended the run"))])))
+    return actions
 
 
-def scenario_start(scenario: str, params_file: str) -> tuple[list[float], float]:
-    """(initial joint positions rad, run duration s) of a scenario as the planner plans it."""
+def planned_duration(scenario: str, params_file: str) -> float:
+    """The run's sim time s: the scenario as the planner plans it, with the file's planner
+    parameters."""
     import yaml
+    from arm_model import Robot
+    from arm_model.paths import resolve_config_path
     from arm_planner.planner import make_plan
     from arm_planner.scenario import load_scenario
-    planner = yaml.safe_load(open(params_file))["arm_planner"]["ros__parameters"]
-    loaded = load_scenario(scenario)
-    plan = make_plan(loaded, _robot(planner.get("robot_description_file", "")),
-                     planner.get("spline", "clamped"), planner.get("points_per_segment", 10))
-    return [float(x) for x in loaded.initial_positions], float(plan.duration)
-
-
-def _robot(description: str):
-    from arm_ros.nodeutil import load_robot
-    return load_robot(description)
+    with open(params_file) as handle:
+        planner = yaml.safe_load(handle)["arm_planner"]["ros__parameters"]
+    robot = Robot.from_yaml(resolve_config_path(planner.get("robot_description_file", ""),
+                                                "robot.yaml"))
+    plan = make_plan(load_scenario(scenario, robot), robot, planner.get("spline", "clamped"),
+                     planner.get("points_per_segment", 10))
+    return float(plan.duration)
 
 
 def generate_launch_description():
@@ -77,5 +88,8 @@ def generate_launch_description():
         DeclareLaunchArgument("mode", default_value="lockstep", choices=["lockstep", "realtime"],
                               description="Simulator clock: lockstep with the controller, or "
                                           "real time"),
+        DeclareLaunchArgument("duration", default_value="",
+                              description="Sim time to run, s ('' = the scenario's planned "
+                                          "duration, 0 = forever: the launch then never ends)"),
         OpaqueFunction(function=_nodes),
     ])

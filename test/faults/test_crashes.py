@@ -38,8 +38,11 @@ def test_killed_controller_policy_then_restart_takes_over_without_spike(launch, 
     reference = Reference(NAMES, times, positions, velocities)
     states = probe.record("/joint_states", JointState)
     outputs = probe.record("/arm_controller/controller_state/output", JointState)
+    # an absolute time zero (1 ms) that the restarted controller follows on; stamped 0
+    # ("now", as JTC) the trajectory would start again from the restart
+    start_ms = 1
     probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
-        probe.trajectory(times, positions, velocities=velocities))
+        probe.trajectory(times, positions, velocities=velocities, stamp_ns=start_ms * MS))
     simulator = launch("simulator", parameters={
         "duration": duration, "initial_positions": Q0.tolist(), "command_timeout": 0.05,
         "on_command_timeout": policy, "wait_for_readers": ["probe"]})  # the controller and the probe
@@ -93,7 +96,7 @@ def test_killed_controller_policy_then_restart_takes_over_without_spike(launch, 
     for k, out in sorted(second_outputs.items())[:200]:
         state = by_step[k]
         q, qd = np.array(state.position), np.array(state.velocity)
-        q_d, qd_d, qdd_d = reference.sample(k / 1000.0)
+        q_d, qd_d, qdd_d = reference.sample((k - start_ms) / 1000.0)
         law = robot.inverse_dynamics(q, qd, qdd_d + KV * (qd_d - qd) + KP * (q_d - q))
         np.testing.assert_allclose(out.effort, law, rtol=1e-9, atol=1e-9, err_msg=f"step {k}")
         feedforward = robot.inverse_dynamics(q, qd, qdd_d)
@@ -109,7 +112,8 @@ def test_killed_controller_policy_then_restart_takes_over_without_spike(launch, 
     assert spikes[0][1] > 1e-3
     # and the restarted controller brings the arm back onto the trajectory
     final = by_step[int(duration * 1000)]
-    np.testing.assert_allclose(final.position, TARGET, atol=1e-6)
+    np.testing.assert_allclose(final.position, reference.sample(duration - start_ms / 1000)[0],
+                               atol=1e-6)
     second.signal(signal.SIGINT)
     assert_clean_exit(second)
 

@@ -18,9 +18,10 @@ TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
 Q0 = [0.1, -0.2, 0.3, 0.0, 0.2, -0.1]
 
 
-def _inproc(robot, times, positions, duration, velocities=None):
+def _inproc(robot, times, positions, duration, velocities=None, start=0.0):
     reference = Reference(NAMES, times, positions, velocities)
-    return run_closed_loop(robot, trajectory=reference, duration=duration, initial_positions=Q0)
+    return run_closed_loop(robot, trajectory=reference, duration=duration, initial_positions=Q0,
+                           trajectory_start=start)
 
 
 def _final(probe, states, duration):
@@ -103,13 +104,15 @@ def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_p
 
 def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, robot):
     # simulator first; controller later, killed by SIGINT mid-run and started again: the
-    # lockstep run still equals the in-process loop (no step lost, none answered twice)
+    # lockstep run still equals the in-process loop (no step lost, none answered twice).
+    # The trajectory has an absolute time zero (1 ms): stamped 0 ("now", as JTC) it would
+    # start again from the restarted controller's now.
     duration = 3.0
     times, positions = [0.0, 3.0], [Q0, TARGET]
     velocities = [np.zeros(6), np.zeros(6)]
     states = probe.record("/joint_states", JointState)
     probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
-        probe.trajectory(times, positions, velocities=velocities))
+        probe.trajectory(times, positions, velocities=velocities, stamp_ns=1_000_000))
     simulator = launch("simulator", parameters={"duration": duration, "initial_positions": Q0,
                                                 "command_timeout": 20.0})
     probe.spin_for(1.0)
@@ -128,7 +131,7 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
                     parameters={"wait_for_trajectory": True})
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
-    truth = _inproc(robot, times, positions, duration, velocities)
+    truth = _inproc(robot, times, positions, duration, velocities, start=0.001)
     final = _final(probe, states, duration)
     np.testing.assert_allclose(final.position, truth.q_final, rtol=0, atol=1e-12)
     np.testing.assert_allclose(final.velocity, truth.qd_final, rtol=0, atol=1e-12)

@@ -73,7 +73,7 @@ def test_lockstep_timeout_policy(launch, probe):
     log = log_text(goes_on)
     assert log.count("no command within") == 1, log
     assert "on_command_timeout = zero" in log and "duration reached" in log
-    assert stops.wait(1.0) == 2
+    assert stops.wait(1.0) == 1  # a failure at run time (2 is for a bad configuration)
     assert "stopping: stop_on_command_timeout is set" in log_text(stops)
     assert "Traceback" not in log_text(stops)
 
@@ -144,7 +144,8 @@ def test_start_waits_for_the_named_reader_not_for_any_reader(launch, probe, ros_
                                                 "wait_for_readers": ["late_recorder"]})
     assert probe.spin_until(lambda: probe.matched(COMMANDS), START_TIMEOUT), simulator.log_tail()
     probe.spin_for(1.5)
-    assert states == [], "started before late_recorder read /joint_states"
+    # the initial state is visible at once, but nothing steps before late_recorder reads
+    assert states and {stamp_ns(m) for m in states} == {0}, "stepped before late_recorder read"
     recorder = rclpy.create_node("late_recorder", context=ros_context)
     recorded = []
     recorder.create_subscription(JointState, "/joint_states", recorded.append, RECORD)

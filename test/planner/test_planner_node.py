@@ -171,7 +171,7 @@ def test_signal_ends_the_node_cleanly(launch, sig):
     assert "Traceback" not in planner.log_path.read_text()
 
 
-def test_bad_start_up_input_is_one_named_error_and_exit_1(launch, tmp_path):
+def test_bad_start_up_input_is_one_named_error_and_exit_2(launch, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"type": "joint", "duration": 2.0, "waypoints": [
         {"time": 0.0, "positions": [0.0] * 6}, {"time": 0.0, "positions": [0.1] * 6}]}))
@@ -179,19 +179,19 @@ def test_bad_start_up_input_is_one_named_error_and_exit_1(launch, tmp_path):
         ({"scenario_file": str(bad)},
          f"{bad}: waypoints[1].time: expected a time greater than waypoints[0].time"),
         ({"scenario_file": "step", "spline": "cubic"},
-         "parameter spline: expected one of ['clamped', 'natural'], got 'cubic'"),
+         "spline: expected one of ['clamped', 'natural'], got 'cubic'"),
         ({"scenario_file": "step", "points_per_segment": 2.5},
-         "parameter points_per_segment: expected an integer, got 2.5"),
+         "points_per_segment: expected an integer, got 2.5"),
         ({"scenario_file": "step", "robot_description_file": "missing.yaml"},
-         "missing.yaml: cannot read file"),
+         "robot_description_file: expected an existing file, got 'missing.yaml'"),
         ({"scenario_file": "step", "wait_for_readers": 2},
          "wait_for_readers: expected a list of string"),
         ({"scenario_file": "step", "wait_for_readers": ["arm_recorder", ""]},
-         "parameter wait_for_readers: expected node names (like arm_recorder)"),
+         "wait_for_readers: expected node names (like arm_recorder)"),
     ]
     planners = [launch("planner", parameters=p, name=f"planner{k}")
                 for k, (p, _) in enumerate(cases)]
     for planner, (_, reason) in zip(planners, cases):
-        assert planner.wait(START_TIMEOUT) == 1, planner.log_tail()
+        assert planner.wait(START_TIMEOUT) == 2, planner.log_tail()  # a bad configuration
         text = planner.log_path.read_text()
         assert reason in text and "Traceback" not in text, text

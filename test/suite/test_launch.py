@@ -3,7 +3,9 @@ for ``launch`` / ``launch_ros`` it starts the three nodes with the parameters th
 
 The stand-ins mirror the documented signatures (DeclareLaunchArgument(name, *, default_value,
 description, choices), OpaqueFunction(*, function), LaunchConfiguration(name).perform(context),
-launch_ros.actions.Node(**kwargs)); keyword-only arguments make a wrong call fail here too.
+launch_ros.actions.Node(**kwargs), RegisterEventHandler(event_handler),
+launch.event_handlers.OnProcessExit(*, target_action, on_exit), EmitEvent(*, event),
+launch.events.Shutdown(*, reason)); keyword-only arguments make a wrong call fail here too.
 """
 import ast
 import importlib.util
@@ -52,8 +54,25 @@ def _stand_ins():
         def __init__(self, *, executable, package=None, name=None, namespace=None,
                      parameters=None, remappings=None, arguments=None, output="log",
                      **kwargs):
+            self.executable = executable
             created["nodes"].append({"executable": executable, "package": package, "name": name,
                                      "parameters": parameters, "output": output})
+
+    class RegisterEventHandler:
+        def __init__(self, event_handler, **kwargs):
+            created.setdefault("handlers", []).append(event_handler)
+
+    class OnProcessExit:
+        def __init__(self, *, target_action=None, on_exit=None, **kwargs):
+            self.target_action, self.on_exit = target_action, on_exit
+
+    class EmitEvent:
+        def __init__(self, *, event, **kwargs):
+            self.event = event
+
+    class Shutdown:
+        def __init__(self, *, reason="reason not given", **kwargs):
+            self.reason = reason
 
     def get_package_share_directory(package):
         assert package == "arm_motion"
@@ -63,6 +82,8 @@ def _stand_ins():
         "launch": types.ModuleType("launch"),
         "launch.actions": types.ModuleType("launch.actions"),
         "launch.substitutions": types.ModuleType("launch.substitutions"),
+        "launch.event_handlers": types.ModuleType("launch.event_handlers"),
+        "launch.events": types.ModuleType("launch.events"),
         "launch_ros": types.ModuleType("launch_ros"),
         "launch_ros.actions": types.ModuleType("launch_ros.actions"),
         "ament_index_python": types.ModuleType("ament_index_python"),
@@ -71,6 +92,10 @@ def _stand_ins():
     modules["launch"].LaunchDescription = LaunchDescription
     modules["launch.actions"].DeclareLaunchArgument = DeclareLaunchArgument
     modules["launch.actions"].OpaqueFunction = OpaqueFunction
+    modules["launch.actions"].RegisterEventHandler = RegisterEventHandler
+    modules["launch.actions"].EmitEvent = EmitEvent
+    modules["launch.event_handlers"].OnProcessExit = OnProcessExit
+    modules["launch.events"].Shutdown = Shutdown
     modules["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
     modules["launch_ros.actions"].Node = Node
     modules["ament_index_python.packages"].get_package_share_directory = \
@@ -98,7 +123,9 @@ def _launch(monkeypatch, arguments):
                 raise RuntimeError(f"argument {entity.name}: {value!r} not in {entity.choices}")
         elif isinstance(entity, opaque):
             entity.function(context)
-    return declared, {node["executable"]: node for node in created["nodes"]}
+    nodes = {node["executable"]: node for node in created["nodes"]}
+    nodes["handlers"] = created.get("handlers", [])
+    return declared, nodes
 
 
 def test_launch_file_compiles_and_names_the_three_executables():
@@ -115,7 +142,8 @@ def test_launch_file_compiles_and_names_the_three_executables():
 
 def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
     declared, nodes = _launch(monkeypatch, {})
-    assert set(declared) == {"controller", "scenario", "mode"}
+    assert set(declared) == {"controller", "scenario", "mode", "duration"}
+    nodes.pop("handlers")
     assert set(nodes) == {"planner", "controller", "simulator"}
     gains = yaml.safe_load((ROOT / "config" / "gains.yaml").read_text())
     params_file = f"{SHARE}/config/gains.yaml"
@@ -130,13 +158,16 @@ def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
         "wait_for_trajectory": True}
     assert nodes["planner"]["parameters"][1] == {
         "scenario_file": gains["arm_planner"]["ros__parameters"]["scenario_file"]}
-    # the arm starts where the scenario starts and runs for its duration
+    # the arm starts where the scenario starts (the simulator reads the planner's scenario,
+    # test/nodes/test_ros_user.py) and runs for its duration
     from arm_planner.scenario import load_scenario
-    scenario = load_scenario(gains["arm_planner"]["ros__parameters"]["scenario_file"])
+    scenario_file = gains["arm_planner"]["ros__parameters"]["scenario_file"]
+    scenario = load_scenario(scenario_file)
     simulator = nodes["simulator"]["parameters"][1]
     assert simulator["mode"] == gains["arm_simulator"]["ros__parameters"]["mode"]
-    assert simulator["initial_positions"] == scenario.initial_positions.tolist()
-    assert max(abs(x) for x in simulator["initial_positions"]) > 0.1  # pick_place: not home
+    assert simulator["scenario_file"] == scenario_file
+    assert gains["arm_simulator"]["ros__parameters"]["initial_positions"] == []
+    assert max(abs(x) for x in scenario.initial_positions) > 0.1  # pick_place: not home
     assert simulator["duration"] == scenario.duration
 
 
@@ -147,7 +178,7 @@ def test_arguments_reach_the_node_parameters(monkeypatch):
                                                     "wait_for_trajectory": True}
     assert nodes["planner"]["parameters"][1] == {"scenario_file": "scenarios/step.yaml"}
     assert nodes["simulator"]["parameters"][1] == {"mode": "realtime",
-                                                   "initial_positions": [0.0] * 6,
+                                                   "scenario_file": "scenarios/step.yaml",
                                                    "duration": 2.0}
 
 
@@ -158,10 +189,22 @@ def test_a_scenario_path_is_kept(monkeypatch, tmp_path):
     _, nodes = _launch(monkeypatch, {"scenario": str(path)})
     assert nodes["planner"]["parameters"][1] == {"scenario_file": str(path)}
     simulator = nodes["simulator"]["parameters"][1]
-    assert simulator["duration"] == 1.5
-    assert simulator["initial_positions"] == pytest.approx([0.08726646259971647] * 6)
+    assert simulator["duration"] == 1.5 and simulator["scenario_file"] == str(path)
 
 
 def test_a_bad_choice_is_refused(monkeypatch):
     with pytest.raises(RuntimeError, match="argument controller: 'pid'"):
         _launch(monkeypatch, {"controller": "pid"})
+
+
+def test_the_launch_ends_with_the_simulator_unless_duration_is_zero(monkeypatch):
+    _, nodes = _launch(monkeypatch, {"scenario": "step"})
+    [handler] = nodes["handlers"]
+    # OnProcessExit of the simulator's own action, emitting a Shutdown of the whole launch
+    assert handler.target_action.executable == "simulator"
+    [emit] = handler.on_exit
+    assert type(emit.event).__name__ == "Shutdown" and "arm_simulator" in emit.event.reason
+    _, forever = _launch(monkeypatch, {"scenario": "step", "duration": "0"})
+    assert forever["handlers"] == [] and forever["simulator"]["parameters"][1]["duration"] == 0.0
+    _, longer = _launch(monkeypatch, {"scenario": "step", "duration": "7.5"})
+    assert longer["simulator"]["parameters"][1]["duration"] == 7.5 and longer["handlers"]

@@ -68,11 +68,13 @@ def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, do
 @pytest.mark.timeout(120)
 def test_a_node_that_fails_makes_the_run_fail_with_its_log(tmp_path, short_step, domain_env):
     gains = yaml.safe_load((orchestrator.config_file("gains.yaml")).read_text())
-    # a value only the node checks (gains are checked by the orchestrator before any start)
-    gains["arm_controller"]["ros__parameters"]["on_start_error"] = "maybe"
+    # a value only the node can check (the orchestrator checks every value against its
+    # schema before any start; that the joints are the model's is for the node)
+    gains["arm_controller"]["ros__parameters"]["joints"] = [f"joint{i}" for i in range(1, 6)] + [
+        "elbow"]
     bad = tmp_path / "gains.yaml"
     bad.write_text(yaml.safe_dump(gains))
-    with pytest.raises(orchestrator.RunError, match=r"controller exited with code [1-9].*\n.*on_start_error"):
+    with pytest.raises(orchestrator.RunError, match=r"controller exited with code 2.*\n.*joints"):
         _run(tmp_path, short_step, "bad", gains=str(bad))
 
 

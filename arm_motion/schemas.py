@@ -1,0 +1,66 @@
+"""The three nodes' parameter schemas together: ``config/gains.yaml`` and the README's parameter
+tables are generated from them (``python -m arm_motion.schemas gains|readme``), and the tests
+hold both to them."""
+from __future__ import annotations
+
+import sys
+import textwrap
+
+from arm_control.parameters import SCHEMA as CONTROLLER
+from arm_planner.parameters import SCHEMA as PLANNER
+from arm_ros import contract
+from arm_ros.params import Param, Schema, markdown_table
+from arm_sim.parameters import SCHEMA as SIMULATOR
+
+SCHEMAS: dict[str, Schema] = {contract.PLANNER: PLANNER, contract.CONTROLLER: CONTROLLER,
+                              contract.SIMULATOR: SIMULATOR}
+
+
+def _yaml_value(param: Param) -> str:
+    value = param.default
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '""' if value == "" else value
+    if isinstance(value, list):
+        return "[" + ", ".join(str(x) for x in value) + "]"
+    return repr(value)
+
+
+def gains_yaml() -> str:
+    """config/gains.yaml: every parameter of every node with its default, unit and meaning."""
+    lines = ["# ROS 2 parameter file of the suite, generated from the nodes' schemas",
+             "# (python -m arm_motion.schemas gains > config/gains.yaml; test/test_architecture.py",
+             "# holds it to them): every parameter with its default. SI units and radians;",
+             "# file parameters follow one rule: '' = the default, absolute as given, relative",
+             "# against config/ if the file is there, else against the working directory.",
+             "#   ros2 run arm_motion <node> --ros-args --params-file config/gains.yaml"]
+    for node, schema in SCHEMAS.items():
+        lines += ["", f"{node}:", "  ros__parameters:"]
+        for param in schema:
+            notes = [f"[{param.unit}]" if param.unit else "",
+                     param.range_text() if not param.choices else "",
+                     "run time" if param.runtime else ""]
+            text = "; ".join(x for x in [param.description, *notes] if x)
+            lines += textwrap.wrap(text, 96, initial_indent="    # ", subsequent_indent="    #   ")
+            lines.append(f"    {param.name}: {_yaml_value(param)}")
+    return "\n".join(lines) + "\n"
+
+
+def readme_tables() -> str:
+    """The README's parameter tables, one per node."""
+    return "\n\n".join(f"#### `{node}`\n\n{markdown_table(schema)}"
+                       for node, schema in SCHEMAS.items()) + "\n"
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv != ["gains"] and argv != ["readme"]:
+        print("usage: python -m arm_motion.schemas gains|readme", file=sys.stderr)
+        return 2
+    sys.stdout.write(gains_yaml() if argv == ["gains"] else readme_tables())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
