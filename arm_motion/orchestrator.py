@@ -287,7 +287,9 @@ def _supervise(simulator: NodeProcess, started: dict, duration: float, progress:
                domain: int) -> None:
     """Wait for the simulator to reach its duration, watching every node; a progress bar in
     sim time, read from the simulator's /clock."""
-    clock = _ClockWatcher(domain) if progress else None
+    if progress:
+        from arm_ros.clock import ClockWatcher
+    clock = ClockWatcher(domain) if progress else None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -317,38 +319,6 @@ def _supervise(simulator: NodeProcess, started: dict, duration: float, progress:
             bar.close()
         if clock is not None:
             clock.close()
-
-
-class _ClockWatcher:
-    """The orchestrator's own small node: the latest /clock, for the progress bar."""
-
-    def __init__(self, domain: int):
-        import rclpy
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        self._rclpy = rclpy
-        self.context = rclpy.context.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("arm_orchestrator", context=self.context)
-        self.now = None
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.node.create_subscription(Clock, "/clock", self._on_clock, qos)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def _on_clock(self, msg) -> None:
-        self.now = msg.clock.sec + msg.clock.nanosec * 1e-9
-
-    def spin(self, timeout: float):
-        self.executor.spin_once(timeout_sec=timeout)
-        return self.now
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def _shutdown(started: dict) -> str:

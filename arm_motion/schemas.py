@@ -1,6 +1,7 @@
-"""The three nodes' parameter schemas together: ``config/gains.yaml`` and the README's parameter
-tables are generated from them (``python -m arm_motion.schemas gains|readme``), and the tests
-hold both to them."""
+"""The three nodes' parameter schemas together, and the documents made from them and from the
+topic contract: ``config/gains.yaml``, the README's parameter tables and its topic table
+(``python -m arm_motion.schemas gains|readme|topics``); test/test_architecture.py holds the
+files to them."""
 from __future__ import annotations
 
 import sys
@@ -53,12 +54,24 @@ def readme_tables() -> str:
                        for node, schema in SCHEMAS.items()) + "\n"
 
 
+def topic_table() -> str:
+    """The README's table of every topic of the suite, from ``arm_ros.contract``."""
+    rows = ["| topic | type | publisher | readers | QoS | meaning |",
+            "|---|---|---|---|---|---|"]
+    rows += [f"| `{t.name}` | {t.short_type} | {t.publisher} | {', '.join(t.readers)} | "
+             f"{t.qos.name} | {t.meaning} |" for t in contract.TOPICS]
+    return "\n".join(rows) + "\n"
+
+
+DOCUMENTS = {"gains": gains_yaml, "readme": readme_tables, "topics": topic_table}
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv != ["gains"] and argv != ["readme"]:
-        print("usage: python -m arm_motion.schemas gains|readme", file=sys.stderr)
+    if len(argv) != 1 or argv[0] not in DOCUMENTS:
+        print(f"usage: python -m arm_motion.schemas {'|'.join(DOCUMENTS)}", file=sys.stderr)
         return 2
-    sys.stdout.write(gains_yaml() if argv == ["gains"] else readme_tables())
+    sys.stdout.write(DOCUMENTS[argv[0]]())
     return 0
 
 

@@ -174,13 +174,15 @@ def _pong(seconds: float) -> int:
     """Child process of the baseline: answer every JointState on /bench_ping at once."""
     import rclpy
     from rclpy.experimental import EventsExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
+
+    from arm_ros import contract
+    from arm_ros.qos import reader_qos
     context = rclpy.context.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_pong", context=context)
-    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+    qos = reader_qos(contract.STREAM)  # reliable, depth 1: the loop partners' reader profile
     pub = node.create_publisher(Float64MultiArray, "/bench_pong", qos)
     reply = Float64MultiArray(data=[0.0] * 6)
     node.create_subscription(JointState, "/bench_ping", lambda _m: pub.publish(reply), qos)
@@ -200,9 +202,11 @@ def ping_pong(tmp: Path, one_cpu: bool, rounds: int = 3000,
     ``paced_seconds``, paced at 1 kHz: the realtime loop minus all its work."""
     import rclpy
     from rclpy.experimental import EventsExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
+
+    from arm_ros import contract
+    from arm_ros.qos import reader_qos
     domain = fresh_domain_id()
     env = ros_environment(domain)
     child = NodeProcess("pong", [sys.executable, os.path.abspath(__file__), "--pong", "60"],
@@ -215,7 +219,7 @@ def ping_pong(tmp: Path, one_cpu: bool, rounds: int = 3000,
         rclpy.init(context=context, domain_id=domain)
         try:
             node = rclpy.create_node("bench_ping", context=context)
-            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            qos = reader_qos(contract.STREAM)  # reliable, depth 1
             pub = node.create_publisher(JointState, "/bench_ping", qos)
             got = [0]
             sub = node.create_subscription(Float64MultiArray, "/bench_pong",

@@ -31,17 +31,16 @@ from pathlib import Path
 from arm_motion.orchestrator import RunOptions, prepare, write_parameters
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, release_domain_id,
                                   ros_environment, share_one_cpu)
+from arm_ros import contract
 
 MEMORY_TARGET_MB = 5.0  # growth over 10 minutes
 WARMUP_S = 30.0  # RSS growth is measured from the first sample after this (start-up done)
-PER_STEP = ("/joint_states", "/clock", "/effort_controller/commands",
-            "/arm_controller/controller_state/reference",
-            "/arm_controller/controller_state/error", "/arm_controller/controller_state/output")
-CONTROLLER = ("/effort_controller/commands", "/arm_controller/controller_state/reference",
-              "/arm_controller/controller_state/error", "/arm_controller/controller_state/output")
-STAMPED = ("/joint_states",) + CONTROLLER[1:]
-BEST_EFFORT = ("/clock",)  # rclpy's clock QoS: a recorder may miss some, by design
-ONCE = {"/arm_controller/joint_trajectory": 1, "/robot_description": 1}
+CONTROLLER = tuple(t.name for t in (contract.COMMANDS, *contract.CONTROLLER_STATE))
+PER_STEP = (contract.JOINT_STATES.name, contract.CLOCK_TOPIC.name) + CONTROLLER
+STAMPED = (contract.JOINT_STATES.name,) + CONTROLLER[1:]
+# best effort (rclpy's clock QoS): a recorder may miss some, by design
+BEST_EFFORT = tuple(t.name for t in contract.TOPICS if not t.qos.reliable)
+ONCE = {contract.TRAJECTORY.name: 1, contract.ROBOT_DESCRIPTION.name: 1}
 
 
 def rss_kb(pid: int) -> int | None:

@@ -268,9 +268,10 @@ def test_controller_trajectories_fuzzed(launch, probe, limited_robot):
     check()
     # a valid trajectory after all that is followed: the law's torque toward it
     target = P + 0.05
-    ctl.trajectories.publish(probe.trajectory([0.0], [target]))
-    assert probe.spin_until(lambda: log_text(ctl.proc).rstrip().endswith(
-        "from sim time 0.000000 s"), 10.0)
+    ctl.trajectories.publish(probe.trajectory([0.0], [target]))  # stamp 0: from now on
+    now = f"from sim time {ctl.t_ms / 1000:.6f} s"  # the latest state's time
+    assert probe.spin_until(lambda: log_text(ctl.proc).rstrip().endswith(now), 10.0), \
+        ctl.proc.log_tail()
     out, q, qd = ctl.serve(robot, q_d=target)
     np.testing.assert_allclose(out.effort, _law(robot, q, qd, target), rtol=1e-12, atol=1e-12)
     probe.spin_for(0.2)

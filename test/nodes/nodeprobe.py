@@ -7,16 +7,17 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from rclpy.experimental import EventsExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# deep reader queues so the probe keeps what a depth-1 writer sends while it is busy
-RECORD = QoSProfile(depth=4000, reliability=ReliabilityPolicy.RELIABLE)
-RELIABLE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+from arm_ros import contract  # noqa: E402
+from arm_ros.qos import reader_qos, writer_qos  # noqa: E402
+
+LATCHED = writer_qos(contract.LATCHED)
+# deep reader queues so the probe keeps what the writers send while it is busy
+RECORD = reader_qos(contract.STREAM, depth=4000)
+RELIABLE = reader_qos(contract.STREAM)
 START_TIMEOUT = 30.0   # s: rclpy, numpy and the cached numba code load on a busy 2-core machine
 NAMES = [f"joint{i}" for i in range(1, 7)]
 

@@ -1,0 +1,157 @@
+"""The architecture holds: which package may import what, one topic contract that the README's
+table matches, one parameter schema per node that config/gains.yaml and the README's
+parameter tables match, and no topic name or QoS written outside the contract. ROS-free."""
+import ast
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CORES = ("arm_model", "arm_planner", "arm_control", "arm_sim")
+PACKAGES = (*CORES, "arm_ros", "arm_motion")
+ROS_MODULES = ("rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "trajectory_msgs",
+               "rosgraph_msgs", "nav_msgs", "geometry_msgs", "builtin_interfaces", "tf2_msgs")
+# the only files that may import rclpy or message packages: the node adapters, the recorder
+# and the ROS plumbing package's own modules that talk to rclpy
+ROS_FILES = {"arm_sim/node.py", "arm_control/node.py", "arm_planner/node.py",
+             "arm_motion/recorder.py", "arm_ros/node.py", "arm_ros/qos.py", "arm_ros/clock.py"}
+
+
+def _imports(path: Path) -> set[str]:
+    """Top-level package.module names a file imports (at any depth of the file)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def _files(package: str):
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+def _top(name: str) -> str:
+    return name.split(".")[0]
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_import_rules(package):
+    allowed = {  # the suite's packages each may import, besides itself
+        "arm_model": set(),
+        "arm_ros": {"arm_model"},
+        "arm_control": {"arm_model", "arm_ros"},
+        "arm_planner": {"arm_model", "arm_ros", "arm_control"},  # it makes the controller's
+        # trajectory type
+        "arm_sim": {"arm_model", "arm_ros", "arm_planner"},  # the node reads a scenario's start
+        "arm_motion": {*CORES, "arm_ros"},
+    }[package]
+    for path in _files(package):
+        rel = path.relative_to(ROOT).as_posix()
+        suite = {_top(x) for x in _imports(path)} & set(PACKAGES)
+        assert suite - {package} <= allowed, f"{rel} imports {sorted(suite - {package})}"
+        # the cores reach the ROS plumbing only from their node and parameter schema
+        if package in CORES and "arm_ros" in suite:
+            assert path.name in ("node.py", "parameters.py"), f"{rel} imports arm_ros"
+        ros = {_top(x) for x in _imports(path)} & set(ROS_MODULES)
+        if rel not in ROS_FILES:
+            assert not ros, f"{rel} imports {sorted(ros)}: only {sorted(ROS_FILES)} may"
+
+
+def test_nothing_depends_on_the_orchestration_package():
+    for path in [p for package in (*CORES, "arm_ros") for p in _files(package)] + [
+            ROOT / "launch" / "arm.launch.py"]:
+        assert "arm_motion" not in {_top(x) for x in _imports(path)}, path
+
+
+def test_the_parameter_schemas_of_the_cores_import_no_ros():
+    for package in ("arm_control", "arm_planner", "arm_sim"):
+        imports = {_top(x) for x in _imports(ROOT / package / "parameters.py")}
+        assert not imports & set(ROS_MODULES)
+    assert not {_top(x) for x in _imports(ROOT / "arm_ros" / "params.py")} & set(ROS_MODULES)
+    assert not {_top(x) for x in _imports(ROOT / "arm_ros" / "contract.py")} & set(ROS_MODULES)
+
+
+def _readme_table(heading: str) -> list[list[str]]:
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index(heading):]
+    rows = []
+    for line in section.splitlines()[1:]:
+        if line.startswith("|"):
+            rows.append([cell.strip() for cell in line.strip("|").split("|")])
+        elif rows:
+            break
+    return rows[2:]  # without the header and the rule
+
+
+def test_the_readme_topic_table_is_the_contract():
+    from arm_ros import contract
+    rows = _readme_table("## Nodes and topics")
+    table = {row[0].strip("`"): row for row in rows}
+    assert list(table) == [t.name for t in contract.TOPICS]
+    for topic in contract.TOPICS:
+        name, kind, publisher, readers, qos = table[topic.name][:5]
+        assert kind == topic.short_type, topic.name
+        assert publisher == topic.publisher, topic.name
+        assert readers == ", ".join(topic.readers), topic.name
+        assert qos == topic.qos.name, topic.name
+
+
+def test_config_gains_yaml_holds_exactly_the_schemas_with_their_defaults():
+    from arm_motion.schemas import SCHEMAS, gains_yaml
+    from arm_ros.params import defaults
+    shipped = yaml.safe_load((ROOT / "config" / "gains.yaml").read_text())
+    assert list(shipped) == list(SCHEMAS)
+    for node, schema in SCHEMAS.items():
+        values = shipped[node]["ros__parameters"]
+        assert values == defaults(schema), node
+        # and the types are the declared ones (a 1000 where 1000.0 is meant fails at start)
+        for param in schema:
+            assert param.check(values[param.name]) == values[param.name]
+            if param.kind == "float":
+                assert isinstance(values[param.name], float), param.name
+    # the file is the generated one, comments included
+    assert (ROOT / "config" / "gains.yaml").read_text() == gains_yaml()
+
+
+def test_the_readme_parameter_tables_are_the_schemas():
+    from arm_motion.schemas import readme_tables
+    assert readme_tables() in (ROOT / "README.md").read_text()
+
+
+# Topic names and QoS profiles appear only in the contract (a change of name or depth is one line)
+_TOPIC = re.compile(r"/joint_states|/clock|/effort_controller/commands|/arm_controller/[a-z_/]+|"
+                    r"/arm_planner/[a-z_]+|/robot_description|/tf")
+
+
+def _code_strings_and_calls(path: Path):
+    """The string constants of a file that are not docstrings, and the names it calls."""
+    tree = ast.parse(path.read_text(), str(path))
+    docstrings = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and isinstance(
+                body[0].value, ast.Constant):
+            docstrings.add(id(body[0].value))
+    strings = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
+               and isinstance(n.value, str) and id(n) not in docstrings]
+    calls = {getattr(n.func, "id", getattr(n.func, "attr", None)) for n in ast.walk(tree)
+             if isinstance(n, ast.Call)}
+    return strings, calls
+
+
+def test_topic_names_and_qos_are_written_only_in_the_contract():
+    sources = [p for package in PACKAGES for p in _files(package)] + sorted(
+        (ROOT / "bench").glob("*.py")) + [ROOT / "test" / "nodes" / "nodeprobe.py"]
+    for path in sources:
+        rel = path.relative_to(ROOT).as_posix()
+        if rel == "arm_ros/contract.py":
+            continue
+        strings, calls = _code_strings_and_calls(path)
+        literal = [x for x in strings if _TOPIC.fullmatch(x)]
+        assert not literal, f"{rel} writes topic names {literal}: use arm_ros.contract"
+        if rel != "arm_ros/qos.py":
+            assert "QoSProfile" not in calls, f"{rel} builds a QoSProfile: use arm_ros.qos"
