@@ -81,10 +81,18 @@ def _cmd_fk(args) -> int:
     if q.size != robot.n:
         raise ValueError(f"fk: expected {robot.n} joint values, got {q.size}")
     pose = robot.fkine(q if args.rad else np.radians(q))
+    import warnings
+
     from scipy.spatial.transform import Rotation
-    zyz = np.degrees(Rotation.from_matrix(pose[:3, :3]).as_euler("ZYZ"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # scipy warns of gimbal lock: said below, in one line
+        zyz = np.degrees(Rotation.from_matrix(pose[:3, :3]).as_euler("ZYZ"))
     print("position m     " + " ".join(f"{x:.6f}" for x in pose[:3, 3]))
     print("zyz deg        " + " ".join(f"{x:.4f}" for x in zyz))
+    if any("Gimbal lock" in str(w.message) for w in caught):
+        print("note: the flange z axis is along the base z axis (second angle 0 or 180 deg), so "
+              "only the sum (or difference) of the first and third is defined; the third is "
+              "given as 0")
     print("rotation\n" + "\n".join("  " + " ".join(f"{x:9.6f}" for x in row)
                                    for row in pose[:3, :3]))
     return 0

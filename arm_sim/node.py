@@ -41,7 +41,7 @@ from arm_sim.parameters import SCHEMA
 from arm_sim.plant import Plant
 
 REPUBLISH = 0.2  # s: an unanswered state is published again this often
-BEHIND_WINDOW = 5.0  # s of wall time per "falling behind" check in realtime
+BEHIND_WINDOW = 2.0  # s of wall time per "falling behind" check in realtime
 BEHIND_SHARE = 0.01  # warn when more than this share of a window's periods overran or was late
 
 

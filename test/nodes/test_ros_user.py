@@ -1,0 +1,318 @@
+"""What a ROS user does with the nodes, over real DDS: dump, describe and set parameters, run a
+node alone, publish trajectories stamped as for joint_trajectory_controller, run the README's
+``ros2 run ... --params-file config/gains.yaml`` recipe. Each test is one of the problems a
+user found (issue 10, B1-B8) and fails on the code before it was fixed.
+
+The parameter services are called as ``ros2 param dump/describe/set`` call them
+(list_parameters, get_parameters, describe_parameters, set_parameters).
+"""
+import json
+import math
+import signal
+
+import numpy as np
+import pytest
+import yaml
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+
+from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
+                       JointTrajectory, assert_clean_exit, effort_limited_description, log_text,
+                       stamp_ns)
+
+from arm_model import config_file
+from arm_motion.schemas import SCHEMAS
+from arm_ros import contract
+from arm_ros.params import defaults
+
+T = ParameterType
+_FIELDS = {T.PARAMETER_BOOL: "bool_value", T.PARAMETER_INTEGER: "integer_value",
+           T.PARAMETER_DOUBLE: "double_value", T.PARAMETER_STRING: "string_value",
+           T.PARAMETER_DOUBLE_ARRAY: "double_array_value",
+           T.PARAMETER_STRING_ARRAY: "string_array_value"}
+GAINS = config_file("gains.yaml")
+ROS_OWN = ("use_sim_time", "start_type_description_service")  # every rclpy node declares them
+
+
+class ParameterService:
+    """The parameter services of one node, called as the ros2 param verbs call them."""
+
+    def __init__(self, probe, node):
+        self.probe = probe
+        self.node = node
+        self.clients = {kind: probe.node.create_client(kind, f"/{node}/{name}") for kind, name in (
+            (ListParameters, "list_parameters"), (GetParameters, "get_parameters"),
+            (DescribeParameters, "describe_parameters"), (SetParameters, "set_parameters"))}
+        for client in self.clients.values():
+            assert client.wait_for_service(timeout_sec=START_TIMEOUT), node
+
+    def _call(self, kind, request):
+        future = self.clients[kind].call_async(request)
+        assert self.probe.spin_until(future.done, 10.0)
+        return future.result()
+
+    def dump(self) -> dict:
+        """{name: value} as ``ros2 param dump`` builds it (list, then get of every name)."""
+        names = list(self._call(ListParameters, ListParameters.Request()).result.names)
+        values = self._call(GetParameters, GetParameters.Request(names=names)).values
+        out = {}
+        for name, value in zip(names, values):
+            assert value.type != T.PARAMETER_NOT_SET, f"{self.node}: {name} is not set"
+            field = getattr(value, _FIELDS[value.type])
+            out[name] = list(field) if isinstance(field, (list, tuple)) or hasattr(
+                field, "tolist") else field
+        return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
+
+    def describe(self, names):
+        return self._call(DescribeParameters, DescribeParameters.Request(names=names)).descriptors
+
+    def set(self, name, kind, value):
+        parameter = Parameter(name=name, value=ParameterValue(type=kind,
+                                                              **{_FIELDS[kind]: value}))
+        (result,) = self._call(SetParameters,
+                               SetParameters.Request(parameters=[parameter])).results
+        return result
+
+
+def _dump_file(path, node, values):
+    """A ``ros2 param dump`` file: the fully qualified node name, then ros__parameters."""
+    path.write_text(yaml.safe_dump({f"/{node}": {"ros__parameters": values}}))
+    return path
+
+
+@pytest.mark.timeout(120)
+def test_b1_param_dump_round_trips_and_describe_shows_unit_and_range(launch, probe, tmp_path):
+    executables = {contract.PLANNER: "planner", contract.CONTROLLER: "controller",
+                   contract.SIMULATOR: "simulator"}
+    for node, executable in executables.items():
+        first = launch(executable, name=f"{executable}_first", params_file=GAINS)
+        dumped = ParameterService(probe, node).dump()
+        # every parameter of the schema, set, with the file's (= the schema's) values
+        assert {k: v for k, v in dumped.items() if k not in ROS_OWN} == defaults(
+            SCHEMAS[node]), node
+        assert dumped["wait_for_readers"] == []  # an empty string array is still a value
+        first.signal(signal.SIGINT)
+        assert_clean_exit(first)
+        # the dump, given back with --params-file, starts the node with the same values
+        path = _dump_file(tmp_path / f"{node}.yaml", node, dumped)
+        again = launch(executable, name=f"{executable}_again", params_file=path)
+        assert probe.spin_until(lambda: node in probe.node.get_node_names(), START_TIMEOUT), (
+            again.poll(), again.log_tail())
+        assert ParameterService(probe, node).dump() == dumped, node
+        assert again.poll() is None, again.log_tail()
+    # describe: the description carries the unit, the range is a real range, read-only is said
+    service = ParameterService(probe, contract.CONTROLLER)
+    kp, law, tolerance, description = service.describe(
+        ["kp", "control_law", "start_tolerance", "robot_description_file"])
+    assert "[1/s^2 | N m/rad]" in kp.description and not kp.read_only
+    assert kp.type == T.PARAMETER_DOUBLE_ARRAY
+    assert [(r.from_value, r.to_value) for r in kp.floating_point_range] == [(0.0, 1e6)]
+    assert "one item per joint" in kp.additional_constraints
+    assert law.additional_constraints == "one of ctc, pdg"
+    assert "[rad]" in tolerance.description and tolerance.read_only
+    assert description.read_only and description.type == T.PARAMETER_STRING
+    rate = ParameterService(probe, contract.SIMULATOR).describe(["substeps"])[0]
+    assert [(r.from_value, r.to_value) for r in rate.integer_range] == [(1, 10_000)]
+
+
+def _loop(launch, probe, sim, ctl):
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    simulator = launch("simulator", parameters=sim)
+    assert probe.spin_until(lambda: states, START_TIMEOUT), simulator.log_tail()
+    controller = launch("controller", parameters=ctl)
+    return states, simulator, controller
+
+
+@pytest.mark.timeout(120)
+def test_b2_a_runtime_gain_that_would_diverge_is_refused_and_the_plant_lives(launch, probe):
+    states, simulator, controller = _loop(
+        launch, probe, {"duration": 0.0, "initial_positions": [0.0] * 6},
+        {"control_law": "ctc"})
+    assert probe.spin_until(lambda: len({stamp_ns(m) for m in states}) > 200, START_TIMEOUT)
+    service = ParameterService(probe, contract.CONTROLLER)
+    D = T.PARAMETER_DOUBLE_ARRAY
+    # past the documented range
+    result = service.set("kp", D, [1.0e12, 900.0, 900.0, 900.0, 900.0, 900.0])
+    assert not result.successful and "kp[0]: expected a gain <= 1e+06" in result.reason
+    # within the range but beyond the sampled loop's bound: CTC at 1 kHz lockstep is stable
+    # only for Kv T < 2 and Kp T < 2 Kv, so Kp = 2e5 with Kv = 60 diverges (Jury's test)
+    result = service.set("kp", D, [2.0e5] + [900.0] * 5)
+    assert not result.successful, result.reason
+    assert "beyond the sampled CTC stability bound" in result.reason
+    assert "joint1" in result.reason and "spectral radius" in result.reason
+    assert service.dump()["kp"] == [900.0] * 6  # the old value stays
+    # the plant went on, untouched: more states, finite, no divergence
+    seen = len({stamp_ns(m) for m in states})
+    assert probe.spin_until(lambda: len({stamp_ns(m) for m in states}) > seen + 500, 20.0)
+    assert all(np.isfinite(m.position).all() for m in states)
+    assert simulator.poll() is None and "plant diverged" not in log_text(simulator)
+    # a change inside the bound is taken: Kp T = 1.1e2 < 2 Kv = 120
+    assert service.set("kp", D, [1.1e5] + [900.0] * 5).successful
+    assert service.dump()["kp"][0] == 1.1e5
+    controller.signal(signal.SIGINT)
+    simulator.signal(signal.SIGINT)
+    assert_clean_exit(controller)
+    assert_clean_exit(simulator)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_b3_a_lone_simulator_publishes_its_state_at_once_and_says_what_it_waits_for(
+        launch, probe, robot, mode):
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    # as `ros2 run arm_motion simulator` starts it: the schema's defaults, pick_place's start
+    parameters = {"mode": mode}
+    if mode == "realtime":
+        parameters.update(startup_timeout=2.0, rate_hz=200.0, duration=1.5)
+    simulator = launch("simulator", parameters=parameters)
+    assert probe.spin_until(lambda: states, START_TIMEOUT), simulator.log_tail()
+    # said once, right after the first publish
+    assert probe.spin_until(lambda: "waiting up to startup_timeout" in log_text(simulator), 5.0)
+    log = log_text(simulator)
+    assert log.count("waiting up to startup_timeout") == 1, log
+    assert "for a controller (a node reading /joint_states that publishes " \
+           "/effort_controller/commands)" in log
+    # it is the scenario's start, at rest, with zero torque
+    from arm_planner.scenario import load_scenario
+    start = load_scenario("pick_place", robot).initial_positions
+    first = states[0]
+    assert stamp_ns(first) == 0
+    np.testing.assert_allclose(first.position, start, atol=1e-12)
+    assert not any(first.velocity) and not any(first.effort)
+    if mode == "lockstep":
+        # the state stays visible while it waits: re-sent every 0.2 s, still state 0
+        assert probe.spin_until(lambda: len(states) >= 5, 5.0)
+        assert {stamp_ns(m) for m in states} == {0}
+        simulator.signal(signal.SIGINT)
+        assert_clean_exit(simulator)
+    else:
+        # no controller within startup_timeout: the plant runs with the timeout policy, said
+        assert probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
+        assert_clean_exit(simulator)
+        assert "starting anyway with on_command_timeout = hold" in log_text(simulator)
+        probe.spin_for(0.2)
+        assert max(stamp_ns(m) for m in states) == 1_500_000_000
+        assert len({stamp_ns(m) for m in states}) > 250  # it stepped at its rate, falling
+
+
+@pytest.mark.timeout(90)
+def test_b4_trajectory_stamps_are_read_as_joint_trajectory_controller_reads_them(launch, probe):
+    controller = launch("controller", parameters={"publish_state": True})
+    references = probe.record(contract.REFERENCE.name, JointState)
+    probe.record(contract.COMMANDS.name, Float64MultiArray)  # it answers once it has a reader
+    states = probe.publisher(contract.JOINT_STATES.name, JointState)
+    trajectories = probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED)
+    q = np.array([0.1, -0.2, 0.3, 0.0, 0.2, -0.1])
+    target = q + 0.2
+    t_ns = [44_000_000_000]  # the arm is 44 s into its run
+
+    def answer():
+        """Publish the state at the next ms until the controller answers it; its reference."""
+        while True:
+            t_ns[0] += 1_000_000
+            states.publish(probe.joint_state(t_ns[0], q, np.zeros(6)))
+            if probe.spin_until(lambda: references and stamp_ns(references[-1]) == t_ns[0], 0.3):
+                return np.array(references[-1].position)
+
+    answer()
+    # stamp 0: "now"; the one point 2 s later is reached from the measured state, no jump
+    trajectories.publish(probe.trajectory([2.0], [target]))
+    assert probe.spin_until(lambda: "trajectory accepted" in log_text(controller), 10.0)
+    now = t_ns[0] / 1e9
+    assert f"from sim time {now:.6f} s" in log_text(controller), controller.log_tail()
+    # 1 ms into a straight line from where the arm is to the target in 2 s
+    np.testing.assert_allclose(answer(), q + 0.2 * 0.001 / 2.0, rtol=0, atol=1e-12)
+    # a trajectory whose end is already past is rejected with the reason
+    trajectories.publish(probe.trajectory([2.0], [target], stamp_ns=10_000_000_000))
+    assert probe.spin_until(lambda: "ends at sim time 12.000000 s, before the current" in
+                            log_text(controller), 10.0), controller.log_tail()
+    # one that started in the past is accepted from its current sample, with a warning
+    start_ns = t_ns[0] - 1_000_000_000
+    trajectories.publish(probe.trajectory([0.0, 2.0], [q, target], stamp_ns=start_ns))
+    assert probe.spin_until(lambda: "started 1 s before the current sim time" in
+                            log_text(controller), 10.0), controller.log_tail()
+    halfway = answer()  # 1 s + 1 ms into a linear 2 s segment
+    np.testing.assert_allclose(halfway, q + 0.2 * (1.0 + (t_ns[0] - start_ns - 1e9) / 1e9) / 2.0,
+                               atol=1e-9)
+    controller.signal(signal.SIGINT)
+    assert_clean_exit(controller)
+
+
+@pytest.mark.timeout(90)
+def test_b5_realtime_says_when_it_falls_behind_and_sums_up_the_run(launch, probe, tmp_path):
+    # 20 kHz is beyond what the loop can do here: overruns and late commands, said
+    stats = tmp_path / "stats.json"
+    states, simulator, controller = _loop(
+        launch, probe, {"mode": "realtime", "rate_hz": 20_000.0,
+                        "initial_positions": [0.0] * 6, "stats_file": str(stats),
+                        "duration": 1.0},
+        {"loop_mode": "realtime", "rate_hz": 20_000.0})
+    assert probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 60.0)
+    assert_clean_exit(simulator)
+    log = log_text(simulator)
+    assert "realtime loop behind its 20000 Hz" in log, log
+    report = json.loads(stats.read_text())
+    summary = next(line for line in log.splitlines() if "realtime summary:" in line)
+    assert f"{report['steps']} steps" in summary
+    assert f"{report['overruns']} overruns, {report['late']} late commands" in summary
+    assert report["overruns"] + report["late"] > 0
+    controller.signal(signal.SIGINT)
+    assert_clean_exit(controller)
+
+
+@pytest.mark.timeout(120)
+def test_b7_the_readme_ros2_run_recipe_starts_the_arm_where_the_scenario_starts(
+        launch, probe, robot):
+    # as written in the README: each node with --params-file config/gains.yaml, nothing else
+    references = probe.record(contract.REFERENCE.name, JointState)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    planner = launch("planner", params_file=GAINS)
+    controller = launch("controller", params_file=GAINS)
+    simulator = launch("simulator", params_file=GAINS)
+    assert probe.spin_until(lambda: "trajectory accepted" in log_text(controller),
+                            START_TIMEOUT), controller.log_tail()
+    # the arm follows the pick and place from where it starts: no far first point, no step
+    assert probe.spin_until(lambda: len({stamp_ns(m) for m in states}) > 1500, START_TIMEOUT)
+    log = log_text(controller)
+    assert "from the measured position" not in log, log
+    by_stamp = {stamp_ns(m): m for m in states}
+    error = max(np.abs(np.array(r.position) - np.array(by_stamp[stamp_ns(r)].position)).max()
+                for r in references if stamp_ns(r) in by_stamp)
+    assert error < math.radians(0.5), error  # CTC on pick_place: well under a degree
+    for proc in (simulator, controller, planner):
+        proc.signal(signal.SIGINT)
+        assert_clean_exit(proc)
+
+
+@pytest.mark.timeout(90)
+def test_b8_a_saturated_command_is_said(launch, probe, tmp_path, robot):
+    # joint1 (vertical axis, no gravity) limited to 2 N m; the others hold gravity
+    limits = [2.0, 100.0, 100.0, 100.0, 100.0, 100.0]
+    path = effort_limited_description(tmp_path, limits)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    commands = probe.publisher(contract.COMMANDS.name, Float64MultiArray)
+    simulator = launch("simulator", parameters={
+        "robot_description_file": str(path), "mode": "realtime", "rate_hz": 200.0,
+        "duration": 1.0, "initial_positions": [0.0] * 6, "command_timeout": 5.0})
+    assert probe.spin_until(lambda: states, START_TIMEOUT), simulator.log_tail()
+    command = robot.gravity(np.zeros(6))
+    command[0] = 1.0e300
+    commands.publish(probe.command(command))
+    assert probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
+    assert_clean_exit(simulator)
+    assert "command saturated: joint1 at its effort limit 2 N m (commanded 1e+300 N m)" in \
+        log_text(simulator), simulator.log_tail()
+    probe.spin_for(0.2)
+    # applied clipped: the effort of the states is the limit, never the command
+    assert max(m.effort[0] for m in states) == 2.0
+
+
+def test_b8_fk_at_the_wrist_singularity_is_one_clear_line():
+    import subprocess
+    import sys
+    result = subprocess.run([sys.executable, "-m", "arm_motion", "fk", "0", "0", "0", "0", "0",
+                             "0"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and result.stderr == "", result.stderr
+    notes = [line for line in result.stdout.splitlines() if line.startswith("note:")]
+    assert len(notes) == 1 and "only the sum (or difference)" in notes[0]
+    assert "UserWarning" not in result.stdout
