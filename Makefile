@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed-$(if $(ROS_DISTRO),system-ros,ros-wheels)
 # DDS discovery stays on this machine: never start a node without it.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: all demo test bench clean
+.PHONY: all demo test test-fast bench clean
 
 all: test
 
@@ -28,6 +28,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# Every ROS-free test (model, planner, control, sim, metrics, architecture): under a minute
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not ros"
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'

@@ -12,6 +12,21 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 sys.path.insert(0, str(Path(__file__).resolve().parent / "nodes"))
 
 
+# Tests that start ROS nodes, processes of the suite or a colcon build: `make test` runs them,
+# `make test-fast` (-m "not ros") does not.
+_ROS_FIXTURES = {"launch", "probe", "ros_context", "ros_domain", "domain_env"}
+_ROS_FOLDERS = {"nodes", "faults"}
+_SLOW_FILES = {"test_colcon.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        path = Path(str(item.fspath))
+        if (_ROS_FIXTURES & set(getattr(item, "fixturenames", ())) or path.parent.name in
+                _ROS_FOLDERS or path.name in _SLOW_FILES):
+            item.add_marker(pytest.mark.ros)
+
+
 @pytest.fixture(scope="session")
 def robot():
     from arm_model import Robot

@@ -55,6 +55,10 @@ class Probe:
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.02)
 
+    def wait_for_stamp(self, store, t_ns: int, timeout: float = 10.0) -> bool:
+        """Spin until a message stamped ``t_ns`` is in ``store`` (the last one of a run)."""
+        return self.spin_until(lambda: any(stamp_ns(m) == t_ns for m in store), timeout)
+
     def matched(self, topic) -> bool:
         return self.publishers[topic].get_subscription_count() > 0
 

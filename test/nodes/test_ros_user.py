@@ -190,7 +190,7 @@ def test_b3_a_lone_simulator_publishes_its_state_at_once_and_says_what_it_waits_
         assert probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
         assert_clean_exit(simulator)
         assert "starting anyway with on_command_timeout = hold" in log_text(simulator)
-        probe.spin_for(0.2)
+        assert probe.wait_for_stamp(states, 1_500_000_000)
         assert max(stamp_ns(m) for m in states) == 1_500_000_000
         assert len({stamp_ns(m) for m in states}) > 250  # it stepped at its rate, falling
 
@@ -302,7 +302,7 @@ def test_b8_a_saturated_command_is_said(launch, probe, tmp_path, robot):
     assert_clean_exit(simulator)
     assert "command saturated: joint1 at its effort limit 2 N m (commanded 1e+300 N m)" in \
         log_text(simulator), simulator.log_tail()
-    probe.spin_for(0.2)
+    assert probe.wait_for_stamp(states, 1_000_000_000)
     # applied clipped: the effort of the states is the limit, never the command
     assert max(m.effort[0] for m in states) == 2.0
 

@@ -40,7 +40,7 @@ def test_bad_commands_are_rejected_and_states_stay_finite(launch, probe, tmp_pat
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
     assert_clean_exit(simulator)
     assert "duration reached" in log_text(simulator)
-    probe.spin_for(0.2)
+    assert probe.wait_for_stamp(states, 1_500_000_000)
     assert all(np.isfinite(m.position).all() and np.isfinite(m.velocity).all()
                and np.isfinite(m.effort).all() for m in states)
     # the bad commands changed nothing: the last good torque is still applied
@@ -104,7 +104,7 @@ def test_divergence_stops_the_plant_naming_joint_and_time(launch, probe):
 def test_sigint_ends_a_waiting_simulator_cleanly(launch, probe):
     simulator = launch("simulator", parameters={"duration": 0.0})
     assert probe.spin_until(lambda: "lockstep at 1000 Hz" in log_text(simulator), START_TIMEOUT)
-    probe.spin_for(0.2)
+    assert probe.spin_until(lambda: "waiting up to startup_timeout" in log_text(simulator), 10.0)
     simulator.signal(signal.SIGINT)
     assert_clean_exit(simulator, timeout=5.0)
 
@@ -123,7 +123,7 @@ def test_realtime_stale_command_policy(launch, probe, tmp_path):
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT)
     assert_clean_exit(simulator)
     assert "newest command older than command_timeout = 0.2 s" in log_text(simulator)
-    probe.spin_for(0.2)
+    assert probe.wait_for_stamp(states, 1_000_000_000)
     efforts = [np.array(m.effort) for m in sorted(states, key=stamp_ns)]
     assert any(np.allclose(e, [1.0, 2.0, 3.0, 0.1, 0.2, 0.3]) for e in efforts)
     np.testing.assert_array_equal(efforts[-1], np.zeros(6))
