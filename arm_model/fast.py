@@ -419,7 +419,7 @@ def _wrist_centre_jacobian(params, q_arm, centre, jac):
 
 @njit(cache=True)
 def solve_wrist_position(params, target, seed, tolerance, max_step, max_iterations):
-    """Compiled twin of ``kinematics.solve_wrist_position`` (same damped Newton-Raphson).
+    """Compiled twin of ``arm_model.oracle.solve_wrist_position`` (same damped Newton-Raphson).
 
     Returns (q1..q3 (3,) rad, distance m of the reached wrist centre from target)."""
     q = seed.copy()

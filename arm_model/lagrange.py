@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arm_model.kinematics import frames
+from arm_model.oracle import frames
 
 
 @dataclass(frozen=True)

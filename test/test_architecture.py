@@ -155,3 +155,17 @@ def test_topic_names_and_qos_are_written_only_in_the_contract():
         assert not literal, f"{rel} writes topic names {literal}: use arm_ros.contract"
         if rel != "arm_ros/qos.py":
             assert "QoSProfile" not in calls, f"{rel} builds a QoSProfile: use arm_ros.qos"
+
+
+def test_one_public_way_per_model_operation():
+    """Outside arm_model, the model is used through Robot: the numpy oracle is for the tests,
+    and the packed parameter vector is passed to arm_model.fast whole, never read."""
+    for package in PACKAGES:
+        if package == "arm_model":
+            continue
+        for path in _files(package):
+            rel = path.relative_to(ROOT).as_posix()
+            assert "arm_model.oracle" not in _imports(path), rel
+            text = path.read_text()
+            for token in ("packed_model[", "_unpack", "._params"):
+                assert token not in text, f"{rel} reads the packed model ({token})"

@@ -150,10 +150,11 @@ def test_ikine_is_continuous_along_a_path(robot):
 
 
 def test_compiled_kinematics_equal_the_numpy_reference(robot, rng):
-    from arm_model import kinematics
+    from arm_model import kinematics, oracle
     for q in _random_configurations(robot, rng, 100):
-        np.testing.assert_allclose(robot.frames(q), kinematics.frames(robot.dh, q), atol=1e-14)
-        np.testing.assert_allclose(robot.jacobian(q), kinematics.jacobian(robot.dh, q), atol=1e-14)
+        np.testing.assert_allclose(robot.frames(q), oracle.frames(robot.dh, q), atol=1e-14)
+        np.testing.assert_allclose(robot.jacobian(q), oracle.jacobian(robot.dh, q), atol=1e-14)
         pose, seed = robot.fkine(q), q + 0.03
-        reference = kinematics.ikine(robot.dh, pose, seed, robot.position_limits)
+        reference = kinematics.ikine(robot.dh, pose, seed, robot.position_limits,
+                                     oracle.solve_wrist_position, oracle.frames)
         np.testing.assert_allclose(robot.ikine(pose, seed), reference, atol=1e-12)
