@@ -125,6 +125,8 @@ def main(args=None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    from arm_ros.node import transport_policy
+    transport_policy(NODE_NAME)
     # Our own handlers: a signal only sets a flag, so the loop below closes the bag itself
     # (rclpy's handlers would shut the context down under our feet).
     try:

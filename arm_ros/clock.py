@@ -7,7 +7,7 @@ import rclpy
 from rosgraph_msgs.msg import Clock
 
 from arm_ros import contract
-from arm_ros.nodeutil import use_fastdds_profile
+from arm_ros.node import transport_policy
 from arm_ros.qos import reader_qos
 
 
@@ -17,7 +17,7 @@ class ClockWatcher:
 
     def __init__(self, domain: int, name: str = "arm_orchestrator"):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        use_fastdds_profile()
+        transport_policy(name)
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)

@@ -20,6 +20,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.experimental import EventsExecutor
+from rclpy.logging import get_logger
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
@@ -261,10 +262,18 @@ def parameter_files(args) -> list[str]:
     return [args[i + 1] for i, arg in enumerate(args[:-1]) if arg == "--params-file"]
 
 
-def init(args=None):
+def transport_policy(name: str):
+    """Choose the suite's Fast DDS profile (arm_ros.transport) and log once, as ``name``,
+    which transport policy is in force; before rclpy.init."""
+    policy = use_fastdds_profile(node_name=name)
+    get_logger(name).info(policy.describe())
+    return policy
+
+
+def init(args=None, name: str = "arm_motion"):
     """rclpy.init with our own signal handlers (rclpy's would raise inside callbacks) and
     the suite's Fast DDS profile; returns (context, StopFlag)."""
-    use_fastdds_profile()
+    transport_policy(name)
     context = rclpy.context.Context()
     rclpy.init(args=args if args is not None else sys.argv, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -277,7 +286,7 @@ def run(node_class, args=None) -> int:
     ``destroy()`` and shutdown always."""
     argv = sys.argv if args is None else args
     try:
-        context, stop = init(args)
+        context, stop = init(args, node_class.NAME)
     except Exception as error:  # rcl's RCLError: a --ros-args value that is not YAML
         print(f"[{node_class.NAME}] error: cannot start ROS: {error}", file=sys.stderr,
               flush=True)

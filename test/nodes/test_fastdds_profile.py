@@ -1,4 +1,7 @@
-"""config/fastdds.xml and the rule that points Fast DDS at it (nodeutil.use_fastdds_profile)."""
+"""config/fastdds.xml and the rule that points Fast DDS at it (nodeutil.use_fastdds_profile,
+over arm_ros.transport.choose_profile; the policies themselves: test/security)."""
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 from arm_model import config_file
@@ -19,8 +22,8 @@ def test_profile_sets_a_50_ms_heartbeat_on_the_default_writer():
 def test_profile_is_used_unless_the_user_chose_one_or_another_rmw():
     shipped = str(config_file("fastdds.xml"))
     environ = {}
-    use_fastdds_profile(environ)
-    assert environ == {"FASTRTPS_DEFAULT_PROFILES_FILE": shipped}
+    policy = use_fastdds_profile(environ)
+    assert environ["FASTRTPS_DEFAULT_PROFILES_FILE"] == shipped and policy.kind == "loopback"
     for user in ({"FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"},
                  {"FASTDDS_DEFAULT_PROFILES_FILE": "/mine.xml"},
                  {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
@@ -30,3 +33,14 @@ def test_profile_is_used_unless_the_user_chose_one_or_another_rmw():
     environ = {"RMW_IMPLEMENTATION": "rmw_fastrtps_dynamic_cpp"}
     use_fastdds_profile(environ)
     assert environ["FASTRTPS_DEFAULT_PROFILES_FILE"] == shipped
+
+
+def test_a_bad_interfaces_value_stops_a_node_with_one_line_before_ros_starts(tmp_path):
+    env = {"ARM_MOTION_DDS_INTERFACES": "eth0", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "PATH": "/usr/bin:/bin"}
+    done = subprocess.run([sys.executable, "-m", "arm_sim.node"], env=env, capture_output=True,
+                          text=True, timeout=60, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == (
+        "[arm_simulator] error: ARM_MOTION_DDS_INTERFACES='eth0': expected 'loopback', 'all' "
+        "or a comma list of this machine's IPv4 addresses, got 'eth0'")
