@@ -6,6 +6,7 @@ and exit code 2; a failed run is exit code 1 with the failing node's last log li
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -38,6 +39,24 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output directory (default runs/<scenario>-<controller>-<time>/)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and arm.gif")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_interfaces_argument(parser)
+
+
+def _add_interfaces_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dds-interfaces", metavar="WHICH",
+                        help="network interfaces of every node's DDS: loopback (default: no "
+                             "other host can reach the suite), all, or a comma list of this "
+                             "machine's IPv4 addresses; sets ARM_MOTION_DDS_INTERFACES")
+
+
+def _select_interfaces(args) -> None:
+    """--dds-interfaces: checked here (one line and exit 2 if wrong), then handed to every
+    node through the environment the orchestrator gives its children."""
+    from arm_ros.transport import INTERFACES_VARIABLE, parse_interfaces
+    value = getattr(args, "dds_interfaces", None)
+    if value is not None:
+        parse_interfaces(value)
+        os.environ[INTERFACES_VARIABLE] = value
 
 
 def _options(args) -> orchestrator.RunOptions:
@@ -137,6 +156,7 @@ def parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--mode", default="lockstep", choices=orchestrator.MODES)
     cmp_.add_argument("--no-plots", action="store_true", help="skip plots")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_interfaces_argument(cmp_)
     cmp_.set_defaults(func=_cmd_compare)
 
     fk = sub.add_parser("fk", help="forward kinematics of joint angles (degrees)")
@@ -166,6 +186,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
+        _select_interfaces(args)
         return args.func(args)
     except orchestrator.RunError as exc:
         print(f"arm-motion: run failed: {exc}", file=sys.stderr)

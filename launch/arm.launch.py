@@ -9,6 +9,9 @@ Launch arguments:
               arm_simulator's scenario_file (the simulator starts the arm where it starts)
   mode        lockstep | realtime     -> arm_simulator's mode
   duration    sim time s to run; '' (default) = the scenario's planned duration; 0 = forever
+  dds_interfaces  loopback | all | a comma list of this machine's IPv4 addresses -> every
+              node's ARM_MOTION_DDS_INTERFACES (default "": the environment's value, else
+              loopback: no other host can reach the nodes; see README, Security)
 Anything not given keeps the value of config/gains.yaml. The controller waits for the
 planned trajectory before it acts. The launch ends when the simulator does (its duration
 reached, or it failed), unless duration:=0.
@@ -41,16 +44,19 @@ def _nodes(context):
     mode = LaunchConfiguration("mode").perform(context)
     given = LaunchConfiguration("duration").perform(context)
     duration = planned_duration(scenario, params_file) if given == "" else float(given)
+    env = interfaces_env(LaunchConfiguration("dds_interfaces").perform(context))
     # A parameter dictionary after the file overrides the file's value for that node.
     simulator = Node(package=PACKAGE, executable="simulator", name="arm_simulator",
                      output="screen",
                      parameters=[params_file, {"mode": mode, "scenario_file": scenario,
-                                               "duration": duration}])
+                                               "duration": duration}],
+                     additional_env=env)
     actions = [
         Node(package=PACKAGE, executable="planner", name="arm_planner", output="screen",
-             parameters=[params_file, {"scenario_file": scenario}]),
+             parameters=[params_file, {"scenario_file": scenario}], additional_env=env),
         Node(package=PACKAGE, executable="controller", name="arm_controller", output="screen",
-             parameters=[params_file, {"control_law": controller, "wait_for_trajectory": True}]),
+             parameters=[params_file, {"control_law": controller, "wait_for_trajectory": True}],
+             additional_env=env),
         simulator,
     ]
     if duration > 0.0:  # the run ends with the simulator: end the planner and controller too
@@ -58,6 +64,16 @@ def _nodes(context):
             target_action=simulator,
             on_exit=[EmitEvent(event=Shutdown(reason="arm_simulator ended the run"))])))
     return actions
+
+
+def interfaces_env(value: str) -> dict | None:
+    """The dds_interfaces argument as the nodes' environment (checked first); None for "":
+    the nodes then read ARM_MOTION_DDS_INTERFACES from the launching shell, if set."""
+    from arm_ros.transport import INTERFACES_VARIABLE, parse_interfaces
+    if not value:
+        return None
+    parse_interfaces(value)  # ValueError naming the variable and what it accepts
+    return {INTERFACES_VARIABLE: value}
 
 
 def planned_duration(scenario: str, params_file: str) -> float:
@@ -91,5 +107,10 @@ def generate_launch_description():
         DeclareLaunchArgument("duration", default_value="",
                               description="Sim time to run, s ('' = the scenario's planned "
                                           "duration, 0 = forever: the launch then never ends)"),
+        DeclareLaunchArgument("dds_interfaces", default_value="",
+                              description="DDS network interfaces of the nodes: loopback (no "
+                                          "other host can reach them), all, or a comma list of "
+                                          "this machine's IPv4 addresses; empty: "
+                                          "ARM_MOTION_DDS_INTERFACES, else loopback"),
         OpaqueFunction(function=_nodes),
     ])

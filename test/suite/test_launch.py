@@ -56,7 +56,8 @@ def _stand_ins():
                      **kwargs):
             self.executable = executable
             created["nodes"].append({"executable": executable, "package": package, "name": name,
-                                     "parameters": parameters, "output": output})
+                                     "parameters": parameters, "output": output,
+                                     "additional_env": kwargs.get("additional_env")})
 
     class RegisterEventHandler:
         def __init__(self, event_handler, **kwargs):
@@ -142,7 +143,7 @@ def test_launch_file_compiles_and_names_the_three_executables():
 
 def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
     declared, nodes = _launch(monkeypatch, {})
-    assert set(declared) == {"controller", "scenario", "mode", "duration"}
+    assert set(declared) == {"controller", "scenario", "mode", "duration", "dds_interfaces"}
     nodes.pop("handlers")
     assert set(nodes) == {"planner", "controller", "simulator"}
     gains = yaml.safe_load((ROOT / "config" / "gains.yaml").read_text())
@@ -152,6 +153,8 @@ def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
         # the node name is the key of its section in gains.yaml, or the file would not apply
         assert node["name"] in gains
         assert node["parameters"][0] == params_file
+        # DDS interfaces: whatever the launching shell says (loopback unless it says more)
+        assert node["additional_env"] is None
     # the defaults are the file's own values
     assert nodes["controller"]["parameters"][1] == {
         "control_law": gains["arm_controller"]["ros__parameters"]["control_law"],
@@ -208,3 +211,13 @@ def test_the_launch_ends_with_the_simulator_unless_duration_is_zero(monkeypatch)
     assert forever["handlers"] == [] and forever["simulator"]["parameters"][1]["duration"] == 0.0
     _, longer = _launch(monkeypatch, {"scenario": "step", "duration": "7.5"})
     assert longer["simulator"]["parameters"][1]["duration"] == 7.5 and longer["handlers"]
+
+
+def test_dds_interfaces_reach_every_node_and_a_bad_value_is_refused(monkeypatch):
+    _, nodes = _launch(monkeypatch, {"dds_interfaces": "192.168.7.20"})
+    nodes.pop("handlers")
+    assert {name: node["additional_env"] for name, node in nodes.items()} == {
+        name: {"ARM_MOTION_DDS_INTERFACES": "192.168.7.20"}
+        for name in ("planner", "controller", "simulator")}
+    with pytest.raises(ValueError, match="ARM_MOTION_DDS_INTERFACES='eth0': expected"):
+        _launch(monkeypatch, {"dds_interfaces": "eth0"})
