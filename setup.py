@@ -21,7 +21,8 @@ setup(
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
                       "tqdm"],
     extras_require={
-        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions"],
+        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions",
+                 "psutil"],
         "bench": ["pin"],
     },
     zip_safe=True,

@@ -109,3 +109,19 @@ def test_the_users_profiles_file_always_wins_and_an_inherited_choice_does_not():
 def test_anything_else_is_an_error_naming_the_variable(value, bad):
     with pytest.raises(ValueError, match=f"ARM_MOTION_DDS_INTERFACES='{value}'.*'{bad}'"):
         parse_interfaces(value)
+
+
+def test_arm_motion_run_hands_dds_interfaces_to_its_nodes_and_refuses_a_bad_one(
+        tmp_path, monkeypatch, capsys):
+    from arm_motion.cli import main
+    monkeypatch.setenv(INTERFACES_VARIABLE, "loopback")  # and restored afterwards
+    assert main(["run", "--scenario", "step", "--dds-interfaces", "eth0"]) == 2
+    assert capsys.readouterr().err == (
+        "arm-motion: error: ARM_MOTION_DDS_INTERFACES='eth0': expected 'loopback', 'all' or a "
+        "comma list of this machine's IPv4 addresses, got 'eth0'\n")
+    assert os.environ[INTERFACES_VARIABLE] == "loopback"
+    # the children of a run get the orchestrator's environment (processes.ros_environment)
+    assert main(["run", "--scenario", "step", "--transport", "inproc", "--no-plots", "--quiet",
+                 "--out", str(tmp_path / "run"), "--dds-interfaces", "192.168.7.20"]) == 0
+    from arm_motion.processes import ros_environment
+    assert ros_environment(7)[INTERFACES_VARIABLE] == "192.168.7.20"
