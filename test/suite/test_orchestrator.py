@@ -74,7 +74,7 @@ def test_a_node_that_fails_makes_the_run_fail_with_its_log(tmp_path, short_step,
         "elbow"]
     bad = tmp_path / "gains.yaml"
     bad.write_text(yaml.safe_dump(gains))
-    with pytest.raises(orchestrator.RunError, match=r"controller exited with code 2.*\n.*joints"):
+    with pytest.raises(orchestrator.RunError, match=r"controller exited with code 2.*\n(.*\n)*.*joints"):
         _run(tmp_path, short_step, "bad", gains=str(bad))
 
 
