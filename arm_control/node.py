@@ -26,39 +26,24 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
-from arm_control.controller import Controller, stamp_seconds
+from arm_control.controller import Controller
 from arm_control.laws import sampled_pd_bounds, unstable_joints
 from arm_control.parameters import SCHEMA
 from arm_control.reference import JointTrajectory, TrajectoryError
-from arm_ros import contract
-from arm_ros.node import StartupError, SuiteNode, entry_point, load_robot
+from arm_ros import contract, messages
+from arm_ros.node import ReasonLog, StartupError, SuiteNode, entry_point, load_robot
 from arm_ros.params import ParameterError
 
 
 def trajectory_from_msg(msg) -> tuple[JointTrajectory, float]:
     """(JointTrajectory, start s) of a trajectory_msgs/JointTrajectory; TrajectoryError naming
-    the field. Velocities/accelerations count only when every point has them."""
-    names = list(msg.joint_names)
-    n = len(names)
-    points = msg.points
-    if not points:
-        raise TrajectoryError("points: expected at least one point, got none")
-    times = [stamp_seconds(p.time_from_start.sec, p.time_from_start.nanosec) for p in points]
-    arrays = {}
-    for field in ("positions", "velocities", "accelerations"):
-        lengths = [len(getattr(p, field)) for p in points]
-        if field != "positions" and all(x == 0 for x in lengths):
-            arrays[field] = None
-            continue
-        for i, length in enumerate(lengths):
-            if length != n:
-                extra = "" if field == "positions" else ", or none in every point"
-                raise TrajectoryError(f"points[{i}].{field}: expected {n} values (one per joint "
-                                      f"name{extra}), got {length}")
-        arrays[field] = np.array([getattr(p, field) for p in points], dtype=float)
-    trajectory = JointTrajectory(names, times, arrays["positions"], arrays["velocities"],
-                                 arrays["accelerations"])
-    return trajectory, stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
+    the field."""
+    try:
+        names, times, arrays, stamp = messages.trajectory_arrays(msg)
+    except messages.MessageError as error:
+        raise TrajectoryError(str(error)) from None
+    return JointTrajectory(names, times, arrays["positions"], arrays["velocities"],
+                           arrays["accelerations"]), stamp
 
 
 class ControllerNode(SuiteNode):
@@ -114,7 +99,7 @@ class ControllerNode(SuiteNode):
         self.readers_ready = False
         self.limited = bool(np.isfinite(self.core.effort_limits).any())
         self.saturated = 0
-        self.saturation_logged = -math.inf
+        self.saturation_log = ReasonLog(self.log, level="warning")
         self.state_at = None      # time.monotonic() of the newest valid state
         self.states_lost = False  # state_timeout passed without a valid state (logged once)
 
@@ -159,23 +144,11 @@ class ControllerNode(SuiteNode):
         """Indices that put a JointState's arrays in the model's order, or the rejection reason."""
         key = tuple(names)
         cached = self.index_cache.get(key)
-        if cached is not None:
-            return cached
-        model = self.core.joint_names
-        if len(set(key)) != len(key):
-            dup = sorted({x for x in key if key.count(x) > 1})[0]
-            result = f"name: duplicated joint {dup!r}"
-        elif any(x not in model for x in key):
-            result = f"name: unknown joint {[x for x in key if x not in model][0]!r}, " \
-                     f"expected {model}"
-        elif any(x not in key for x in model):
-            result = f"name: missing joint {[x for x in model if x not in key][0]!r}, " \
-                     f"expected {model}"
-        else:
-            result = np.array([key.index(x) for x in model], dtype=np.intp)
-        if len(self.index_cache) < 64:
-            self.index_cache[key] = result
-        return result
+        if cached is None:
+            cached = messages.joint_order(key, self.core.joint_names)
+            if len(self.index_cache) < 64:
+                self.index_cache[key] = cached
+        return cached
 
     def _reject_state(self, reason: str):
         self.reject(f"/joint_states rejected: {reason}; no command for this state")
@@ -199,7 +172,7 @@ class ControllerNode(SuiteNode):
                                               f"a finite value, got {float(values[i])!r}")
         stamp = msg.header.stamp
         self.q, self.qd, self.measured = q, qd, True
-        self.now = stamp_seconds(stamp.sec, stamp.nanosec)
+        self.now = messages.seconds(stamp)
         self.state_at = time.monotonic()
         if self.states_lost:
             self.states_lost = False
@@ -252,15 +225,11 @@ class ControllerNode(SuiteNode):
     def _report_saturation(self, tau_raw: np.ndarray) -> None:
         """The law asked more than an effort limit: the command is clipped, tracking suffers."""
         self.saturated += 1
-        now = time.monotonic()
-        if now - self.saturation_logged < 1.0:
-            return
-        self.saturation_logged = now
         limits = self.core.effort_limits
         i = int(np.argmax(np.abs(tau_raw) - limits))
-        self.log.warning(f"torque saturated: {self.core.joint_names[i]} at its effort limit "
-                         f"{limits[i]:g} N m (the law asked {tau_raw[i]:.6g} N m); "
-                         f"{self.saturated} saturated commands so far")
+        self.saturation_log(f"torque saturated: {self.core.joint_names[i]} at its effort limit "
+                            f"{limits[i]:g} N m (the law asked {tau_raw[i]:.6g} N m); "
+                            f"{self.saturated} saturated commands so far", key="saturated")
 
     def _on_trajectory(self, msg):
         try:

@@ -15,103 +15,31 @@ pose has t > 0 the arm moves there in joint space, if t = 0 it must be the curre
 """
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
-from trajectory_msgs.msg import JointTrajectoryPoint
 
 from arm_planner.cartesian import CartesianPath
 from arm_planner.errors import PathError, PlanningError, ScenarioError
 from arm_planner.parameters import SCHEMA
 from arm_planner.planner import make_plan, plan_from_state
 from arm_planner.scenario import LimitOptions, load_scenario
-from arm_ros import contract
+from arm_ros import contract, messages
 from arm_ros.node import StartupError, SuiteNode, entry_point, load_robot
 
-FRAME = "base_link"
 # Above this joint speed the arm is not at rest when a replan (which starts at rest) begins.
 MOVING_RAD_S = 0.05
-# A quaternion from a message is normalised if its norm is this close to 1, else rejected.
-QUATERNION_NORM_TOLERANCE = 1e-3
 
 
-def stamp_seconds(stamp) -> float:
-    """A builtin_interfaces Time (or a header stamp) in s."""
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def time_msg(seconds: float) -> Time:
-    """builtin_interfaces/Time of ``seconds`` >= 0, rounded to the nanosecond."""
-    total = int(round(seconds * 1e9))
-    return Time(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)
-
-
-def duration_msg(seconds: float) -> Duration:
-    """builtin_interfaces/Duration of ``seconds`` >= 0, rounded to the nanosecond."""
-    total = int(round(seconds * 1e9))
-    return Duration(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)
-
-
-def trajectory_msg(trajectory, stamp: float) -> JointTrajectoryMsg:
-    """A JointTrajectory message of the core's trajectory, time zero at sim time ``stamp`` s."""
-    msg = JointTrajectoryMsg()
-    msg.header.stamp = time_msg(stamp)
-    msg.joint_names = list(trajectory.joint_names)
-    for k, t in enumerate(trajectory.times):
-        msg.points.append(JointTrajectoryPoint(
-            positions=trajectory.positions[k].tolist(),
-            velocities=trajectory.velocities[k].tolist(),
-            accelerations=trajectory.accelerations[k].tolist(),
-            time_from_start=duration_msg(float(t))))
-    return msg
-
-
-def path_msg(robot, trajectory, stamp: float) -> PathMsg:
-    """The flange pose (fkine) of every knot, frame base_link; pose stamps = time from start."""
-    msg = PathMsg()
-    msg.header.frame_id = FRAME
-    msg.header.stamp = time_msg(stamp)
-    for t, q in zip(trajectory.times, trajectory.positions):
-        pose = robot.fkine(q)
-        x, y, z, w = Rotation.from_matrix(pose[:3, :3]).as_quat()
-        item = PoseStamped()
-        item.header.frame_id = FRAME
-        item.header.stamp = time_msg(float(t))
-        item.pose.position.x, item.pose.position.y, item.pose.position.z = pose[:3, 3].tolist()
-        item.pose.orientation.x, item.pose.orientation.y = float(x), float(y)
-        item.pose.orientation.z, item.pose.orientation.w = float(z), float(w)
-        msg.poses.append(item)
-    return msg
-
-
-def cartesian_path_from_msg(msg: PathMsg) -> CartesianPath:
+def cartesian_path_from_msg(msg) -> CartesianPath:
     """The message's poses as a CartesianPath; PathError naming the pose and the reason."""
-    if msg.header.frame_id not in ("", FRAME):
-        raise PathError(f"header.frame_id: expected '{FRAME}', got '{msg.header.frame_id}'")
-    if not msg.poses:
-        raise PathError("poses: expected at least one pose, got none")
-    times, positions, quaternions = [], [], []
-    for i, item in enumerate(msg.poses):
-        if item.header.frame_id not in ("", FRAME):
-            raise PathError(f"poses[{i}].header.frame_id: expected '{FRAME}', "
-                            f"got '{item.header.frame_id}'")
-        p, o = item.pose.position, item.pose.orientation
-        quaternion = np.array([o.x, o.y, o.z, o.w])
-        norm = float(np.linalg.norm(quaternion))
-        if not math.isfinite(norm) or abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-            raise PathError(f"poses[{i}].pose.orientation: expected a unit quaternion (norm 1 +- "
-                            f"{QUATERNION_NORM_TOLERANCE:g}), got {quaternion.tolist()}")
-        times.append(stamp_seconds(item.header.stamp))
-        positions.append([p.x, p.y, p.z])
-        quaternions.append(quaternion / norm)
-    return CartesianPath(np.array(times), np.array(positions), Rotation.from_quat(quaternions))
+    try:
+        return CartesianPath(*messages.path_arrays(msg))
+    except messages.MessageError as error:
+        raise PathError(str(error)) from None
 
 
 class PlannerNode(SuiteNode):
@@ -242,22 +170,17 @@ class PlannerNode(SuiteNode):
 
     def _joint_state(self, msg: JointState) -> tuple[np.ndarray, float]:
         """(n,) rad in the robot's joint order and the state's stamp s; PathError if unusable."""
-        if len(msg.position) != len(msg.name):
-            raise PathError(f"{contract.JOINT_STATES.name}: {len(msg.name)} names but "
-                            f"{len(msg.position)} positions")
-        positions = dict(zip(msg.name, msg.position))
-        missing = [name for name in self.robot.joint_names if name not in positions]
-        if missing:
-            raise PathError(f"{contract.JOINT_STATES.name}: no position for joint '{missing[0]}'")
-        q = np.array([positions[name] for name in self.robot.joint_names])
-        if not np.all(np.isfinite(q)):
-            raise PathError(f"{contract.JOINT_STATES.name}: non-finite joint positions "
-                            f"{q.tolist()}")
-        return q, stamp_seconds(msg.header.stamp)
+        try:
+            return messages.joint_positions(msg, self.robot.joint_names)
+        except messages.MessageError as error:
+            raise PathError(f"{contract.JOINT_STATES.name}: {error}") from None
 
     def _publish(self, trajectory, stamp: float):
-        self.trajectory_pub.publish(trajectory_msg(trajectory, stamp))
-        self.path_pub.publish(path_msg(self.robot, trajectory, stamp))
+        t = trajectory
+        self.trajectory_pub.publish(messages.trajectory_msg(
+            t.joint_names, t.times, t.positions, t.velocities, t.accelerations, stamp))
+        self.path_pub.publish(messages.path_msg(t.times, [self.robot.fkine(q) for q in t.positions],
+                                                stamp))
 
 
 main = entry_point(PlannerNode)

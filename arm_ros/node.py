@@ -130,22 +130,28 @@ def load_robot(value: str, name: str = "robot_description_file") -> Robot:
 
 
 class ReasonLog:
-    """Logs each distinct rejection reason at most once per ``period`` s (a flood of the same
-    bad message must not flood the log, but every new kind of mistake gets its line)."""
+    """Logs each kind of event at most once per ``period`` s (a flood of the same bad message
+    must not flood the log, but every new kind of mistake gets its line). The kind is the text
+    itself, or ``key`` when the text carries changing numbers; ``counts`` holds how many of
+    each kind came."""
 
     def __init__(self, logger, period: float = 1.0, level: str = "error"):
         self.emit = getattr(logger, level)
         self.period = period
         self.last: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
         self.count = 0
 
-    def __call__(self, reason: str) -> None:
+    def __call__(self, reason: str, key: str | None = None) -> None:
+        key = reason if key is None else key
         self.count += 1
+        self.counts[key] = self.counts.get(key, 0) + 1
         now = time.monotonic()
-        if now - self.last.get(reason, -1e9) >= self.period:
+        if now - self.last.get(key, -1e9) >= self.period:
             if len(self.last) > 256:
                 self.last.clear()
-            self.last[reason] = now
+                self.counts = {key: self.counts[key]}
+            self.last[key] = now
             self.emit(reason)
 
 

@@ -118,3 +118,78 @@ class LatencyRecord:
         rank = max(1, math.ceil(p / 100.0 * self.count))
         i = int(np.searchsorted(np.cumsum(self.counts), rank))
         return min(float(i + 1), self.max_us)
+
+
+class RunStats:
+    """What the simulator counts over a run, and what it says about it (ROS-free).
+
+    mode: lockstep | realtime; rate_hz: the loop's rate. Realtime periods are counted by
+    ``period``: an overrun is a period the loop woke more than one period late (then not
+    caught up), a late command one that had not answered its state by the next period; a
+    warning is due when, over a window of ``window_s`` wall s, either passed ``share`` of the
+    window's periods. Latencies (state publish -> answer) are kept in a LatencyRecord.
+    """
+
+    def __init__(self, mode: str, rate_hz: float, window_s: float = 2.0, share: float = 0.01):
+        self.mode = mode
+        self.rate_hz = rate_hz
+        self.period_s = 1.0 / rate_hz
+        self.window_s = window_s
+        self.share = share
+        self.late = self.overruns = self.rejected = self.saturated = 0
+        self.latencies = LatencyRecord() if mode == "realtime" else None
+        self._window = (0.0, 0, 0)  # (start, overruns, late) of the current window
+
+    def start_clock(self, now: float) -> float:
+        """The first tick (perf_counter s): latencies and the window start here."""
+        if self.latencies is not None:
+            self.latencies.clear()
+        self._window = (now, self.overruns, self.late)
+        return now
+
+    def period(self, now: float, tick: float, answered: bool) -> tuple[float, str | None]:
+        """Count one realtime period that was due at ``tick`` and began at ``now``; returns
+        the next reference tick (``now`` after an overrun: no catching up) and a warning when
+        the window that just closed fell behind."""
+        if now - tick > self.period_s:
+            self.overruns += 1
+            tick = now
+        if not answered:
+            self.late += 1
+        warning = None
+        start, overruns, late = self._window
+        if now - start >= self.window_s:
+            periods = (now - start) * self.rate_hz
+            lost, slow = self.overruns - overruns, self.late - late
+            if max(lost, slow) > self.share * periods:
+                warning = (f"realtime loop behind its {self.rate_hz:g} Hz: in the last "
+                           f"{now - start:.1f} s, {lost} periods overran (> 1 period late) and "
+                           f"{slow} commands came after their period")
+            self._window = (now, self.overruns, self.late)
+        return tick, warning
+
+    def summary(self, steps: int, wall_s: float, stale: int) -> str:
+        """One line for the end of a realtime run: what the stats file holds."""
+        rate = steps / wall_s if wall_s > 0 else 0.0
+        text = (f"realtime summary: {steps} steps in {wall_s:.3f} s wall ({rate:.0f} Hz achieved "
+                f"of {self.rate_hz:g} Hz); {self.overruns} overruns, {self.late} late commands, "
+                f"{stale} stale periods, {self.rejected} rejected")
+        lat = self.latencies
+        if lat is not None and lat.count:
+            text += (f"; latency state -> command p50 {lat.percentile(50):.0f} us, p99 "
+                     f"{lat.percentile(99):.0f} us, max {lat.percentile(100):.0f} us")
+        return text
+
+    def as_dict(self, steps: int, timeouts: int, **extra) -> dict:
+        """The stats file's content: ``timeouts`` are lockstep's unanswered steps, or
+        realtime's stale periods."""
+        lockstep = self.mode == "lockstep"
+        answers = self.latencies.count if self.latencies is not None else 0
+        out = {"mode": self.mode, "steps": steps, **extra,
+               "timeouts": timeouts if lockstep else 0, "late": self.late,
+               "overruns": self.overruns, "stale": 0 if lockstep else timeouts,
+               "rejected": self.rejected, "saturated": self.saturated, "answers": answers}
+        if answers:
+            out.update({f"latency_{k}_us": self.latencies.percentile(p)
+                        for k, p in (("p50", 50), ("p99", 99), ("max", 100))})
+        return out

@@ -36,13 +36,11 @@ from arm_ros import contract
 from arm_ros.node import (EXIT_FAILURE, POLL, ReasonLog, StartupError, SuiteNode, entry_point,
                           load_robot)
 from arm_sim.disturbance import Disturbance, FlangeWrench, InputError
-from arm_sim.loop import LatencyRecord, SteppingPolicy
+from arm_sim.loop import RunStats, SteppingPolicy
 from arm_sim.parameters import SCHEMA
 from arm_sim.plant import Plant
 
 REPUBLISH = 0.2  # s: an unanswered state is published again this often
-BEHIND_WINDOW = 2.0  # s of wall time per "falling behind" check in realtime
-BEHIND_SHARE = 0.01  # warn when more than this share of a window's periods overran or was late
 
 
 def _scenario_start(value: str, robot) -> list[float]:
@@ -96,12 +94,10 @@ class Simulator(SuiteNode):
         self.fresh = False        # a valid command arrived since the last state was published
         self.received_at = None   # perf_counter() of the newest valid command
         self.ever_commanded = False
-        self.rejected = 0
         self.answered = True
         self.published_at = 0.0
-        self.latencies = LatencyRecord() if self.mode == "realtime" else None
+        self.stats = RunStats(self.mode, self.plant.rate_hz)
         self.diverged = None
-        self.saturated = 0
         self.saturation_log = ReasonLog(self.log, level="warning")
         self.js_pub = self.publisher(contract.JOINT_STATES, JointState)
         self.clock_pub = self.publisher(contract.CLOCK_TOPIC, Clock)
@@ -133,11 +129,11 @@ class Simulator(SuiteNode):
         self.ever_commanded = True
         if not self.answered:  # the first command after a publish is its answer
             self.answered = True
-            if self.latencies is not None:
-                self.latencies.add(self.received_at - self.published_at)
+            if self.stats.latencies is not None:
+                self.stats.latencies.add(self.received_at - self.published_at)
 
     def _reject(self, reason: str):
-        self.rejected += 1
+        self.stats.rejected += 1
         self.reject(f"{contract.COMMANDS.name} rejected: {reason}; the previous torque stays")
 
     def _publish_state(self, tau_applied):
@@ -206,7 +202,6 @@ class Simulator(SuiteNode):
 
     # -- loops ----------------------------------------------------------------
     def run(self) -> int:
-        self.late = self.overruns = 0
         self.loop_end = None  # perf_counter() once duration is reached
         self.drain_s = 0.0    # wall s then spent waiting for the readers' acknowledgements
         self.drained = None   # whether every reader acknowledged every state within 1 s
@@ -253,12 +248,13 @@ class Simulator(SuiteNode):
 
     def _report_saturation(self) -> None:
         """A command beyond an effort limit is applied clipped: said, at most once a second."""
-        self.saturated += 1
+        self.stats.saturated += 1
         limits = self.plant.effort_limits
         command = self.policy.command
         i = int(np.argmax(np.abs(command) - limits))
         self.saturation_log(f"command saturated: {self.names[i]} at its effort limit "
-                            f"{limits[i]:g} N m (commanded {command[i]:.6g} N m)")
+                            f"{limits[i]:g} N m (commanded {command[i]:.6g} N m); "
+                            f"{self.stats.saturated} saturated periods so far", key="saturated")
 
     def _lockstep(self, matched: bool) -> int:
         tau = np.zeros(len(self.names))
@@ -304,9 +300,7 @@ class Simulator(SuiteNode):
             if matched:
                 self.log.warning(f"no answer to the first state within startup_timeout = "
                                  f"{startup:g} s; starting the clock anyway")
-        self.latencies.clear()
-        tick = time.perf_counter()
-        window = (tick, 0, 0)  # (start, overruns, late) of the current "behind" window
+        tick = self.stats.start_clock(time.perf_counter())
         first = True
         while not self.stop:
             if not first:
@@ -322,13 +316,9 @@ class Simulator(SuiteNode):
                     break
                 self.spin(min(tick - now, POLL))
             now = time.perf_counter()
-            if now - tick > period:  # a whole period lost: count it, do not try to catch up
-                self.overruns += 1
-                tick = now
-            if not self.answered:
-                self.late += 1
-            if now - window[0] >= BEHIND_WINDOW:
-                window = self._behind(window, now)
+            tick, behind = self.stats.period(now, tick, self.answered)
+            if behind:
+                self.log.warning(behind)
             fresh = self.ever_commanded and now - self.received_at <= timeout
             if fresh and stale_logged:
                 self.log.info(f"fresh commands again at t = {self.plant.t:.6f} s")
@@ -349,30 +339,9 @@ class Simulator(SuiteNode):
         self._summary()
         return 0
 
-    def _behind(self, window, now):
-        """Warn when the last window's overruns or late commands passed BEHIND_SHARE of its
-        periods; the next window starts now."""
-        start, overruns, late = window
-        periods = (now - start) * self.values["rate_hz"]
-        lost, slow = self.overruns - overruns, self.late - late
-        if periods > 0 and max(lost, slow) > BEHIND_SHARE * periods:
-            self.log.warning(f"realtime loop behind its {self.values['rate_hz']:g} Hz: in the last "
-                             f"{now - start:.1f} s, {lost} periods overran (> 1 period late) and "
-                             f"{slow} commands came after their period")
-        return now, self.overruns, self.late
-
     def _summary(self) -> None:
-        """One line at the end of a realtime run: what the stats file holds, in the log."""
-        wall = (self.loop_end or time.perf_counter()) - self.wall_start
-        k = self.plant.k
-        lat = self.latencies
-        latency = (f"; latency state -> command p50 {lat.percentile(50):.0f} us, p99 "
-                   f"{lat.percentile(99):.0f} us, max {lat.percentile(100):.0f} us"
-                   if lat.count else "")
-        self.log.info(f"realtime summary: {k} steps in {wall:.3f} s wall ({k / wall if wall else 0:.0f}"
-                      f" Hz achieved of {self.values['rate_hz']:g} Hz); {self.overruns} overruns, "
-                      f"{self.late} late commands, {self.policy.timeouts} stale periods, "
-                      f"{self.rejected} rejected{latency}")
+        end = self.loop_end or time.perf_counter()
+        self.log.info(self.stats.summary(self.plant.k, end - self.wall_start, self.policy.timeouts))
 
     def _diverged(self) -> int:
         if self.values["on_divergence"] == "exit":
@@ -383,24 +352,13 @@ class Simulator(SuiteNode):
 
     def _write_stats(self):
         path = self.values["stats_file"]
-        if not path:
-            return
-        latencies = self.latencies
-        answers = latencies.count if latencies is not None else 0
-        end = self.loop_end if self.loop_end is not None else time.perf_counter()
-        lockstep = self.mode == "lockstep"
-        stats = {"mode": self.mode, "steps": self.plant.k,
-                 "loop_wall_s": end - self.wall_start, "drain_s": self.drain_s,
-                 "drained": self.drained,
-                 "timeouts": self.policy.timeouts if lockstep else 0, "late": self.late,
-                 "overruns": self.overruns, "stale": 0 if lockstep else self.policy.timeouts,
-                 "rejected": self.rejected, "saturated": self.saturated,
-                 "diverged": self.diverged, "answers": answers}
-        if answers:
-            stats.update({f"latency_{k}_us": latencies.percentile(p)
-                          for k, p in (("p50", 50), ("p99", 99), ("max", 100))})
-        with open(path, "w") as handle:
-            json.dump(stats, handle, indent=1)
+        if path:
+            end = self.loop_end if self.loop_end is not None else time.perf_counter()
+            stats = self.stats.as_dict(self.plant.k, self.policy.timeouts,
+                                       loop_wall_s=end - self.wall_start, drain_s=self.drain_s,
+                                       drained=self.drained, diverged=self.diverged)
+            with open(path, "w") as handle:
+                json.dump(stats, handle, indent=1)
 
 
 main = entry_point(Simulator)

@@ -163,7 +163,7 @@ def test_b3_a_lone_simulator_publishes_its_state_at_once_and_says_what_it_waits_
     # as `ros2 run arm_motion simulator` starts it: the schema's defaults, pick_place's start
     parameters = {"mode": mode}
     if mode == "realtime":
-        parameters.update(startup_timeout=2.0, rate_hz=200.0, duration=1.5)
+        parameters.update(startup_timeout=8.0, rate_hz=200.0, duration=1.5)  # discovery < 8 s
     simulator = launch("simulator", parameters=parameters)
     assert probe.spin_until(lambda: states, START_TIMEOUT), simulator.log_tail()
     # said once, right after the first publish
