@@ -136,7 +136,9 @@ class ReasonLog:
     each kind came."""
 
     def __init__(self, logger, period: float = 1.0, level: str = "error"):
-        self.emit = getattr(logger, level)
+        # rclpy ties a severity to each line that logs: one line per level
+        self.emit = (lambda text: logger.warning(text)) if level == "warning" else (
+            lambda text: logger.error(text))
         self.period = period
         self.last: dict[str, float] = {}
         self.counts: dict[str, int] = {}

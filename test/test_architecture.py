@@ -14,9 +14,12 @@ PACKAGES = (*CORES, "arm_ros", "arm_motion")
 ROS_MODULES = ("rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "trajectory_msgs",
                "rosgraph_msgs", "nav_msgs", "geometry_msgs", "builtin_interfaces", "tf2_msgs")
 # the only files that may import rclpy or message packages: the node adapters, the recorder
-# and the ROS plumbing package's own modules that talk to rclpy
+# and the ROS plumbing package, but for its ROS-free modules (used by the bag reader, the
+# orchestrator and the schemas without rclpy)
 ROS_FILES = {"arm_sim/node.py", "arm_control/node.py", "arm_planner/node.py",
-             "arm_motion/recorder.py", "arm_ros/node.py", "arm_ros/qos.py", "arm_ros/clock.py"}
+             "arm_motion/recorder.py"}
+ROS_FREE_PLUMBING = {"arm_ros/__init__.py", "arm_ros/contract.py", "arm_ros/params.py",
+                     "arm_ros/transport.py", "arm_ros/nodeutil.py"}
 
 
 def _imports(path: Path) -> set[str]:
@@ -57,8 +60,9 @@ def test_import_rules(package):
         if package in CORES and "arm_ros" in suite:
             assert path.name in ("node.py", "parameters.py"), f"{rel} imports arm_ros"
         ros = {_top(x) for x in _imports(path)} & set(ROS_MODULES)
-        if rel not in ROS_FILES:
-            assert not ros, f"{rel} imports {sorted(ros)}: only {sorted(ROS_FILES)} may"
+        if rel not in ROS_FILES and (package != "arm_ros" or rel in ROS_FREE_PLUMBING):
+            assert not ros, f"{rel} imports {sorted(ros)}: only the node adapters, the " \
+                            f"recorder and arm_ros (but {sorted(ROS_FREE_PLUMBING)}) may"
 
 
 def test_nothing_depends_on_the_orchestration_package():
@@ -67,12 +71,15 @@ def test_nothing_depends_on_the_orchestration_package():
         assert "arm_motion" not in {_top(x) for x in _imports(path)}, path
 
 
-def test_the_parameter_schemas_of_the_cores_import_no_ros():
-    for package in ("arm_control", "arm_planner", "arm_sim"):
-        imports = {_top(x) for x in _imports(ROOT / package / "parameters.py")}
-        assert not imports & set(ROS_MODULES)
-    assert not {_top(x) for x in _imports(ROOT / "arm_ros" / "params.py")} & set(ROS_MODULES)
-    assert not {_top(x) for x in _imports(ROOT / "arm_ros" / "contract.py")} & set(ROS_MODULES)
+def test_the_parameter_schemas_and_the_contract_import_no_ros():
+    for rel in [f"{p}/parameters.py" for p in ("arm_control", "arm_planner", "arm_sim")] + sorted(
+            ROS_FREE_PLUMBING):
+        imports = {_top(x) for x in _imports(ROOT / rel)} & set(ROS_MODULES)
+        suite = {_top(x) for x in _imports(ROOT / rel)} & {"arm_ros"}
+        assert not imports, rel
+        # and what they import of arm_ros is ROS-free too
+        for module in {x for x in _imports(ROOT / rel) if x.startswith("arm_ros.")} if suite else ():
+            assert f"{module.replace('.', '/')}.py" in ROS_FREE_PLUMBING, (rel, module)
 
 
 def _readme_table(heading: str) -> list[list[str]]:
