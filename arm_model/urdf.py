@@ -21,6 +21,7 @@ URDF cannot express; they are left out (they matter to the dynamics, not to visu
 """
 from __future__ import annotations
 
+from typing import NamedTuple
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -103,6 +104,43 @@ def link_names(n: int) -> list[str]:
     return ["base_link", *[f"link{i}" for i in range(1, n + 1)], "tool0"]
 
 
+class JointTransform(NamedTuple):
+    """One URDF joint's transform at a configuration: T(parent <- child), 4x4, m."""
+
+    joint: str
+    parent: str
+    child: str
+    transform: np.ndarray
+
+
+def joint_origins(robot) -> list[np.ndarray]:
+    """The fixed origins (4x4) of the URDF's joints: n revolute joints, then the flange.
+
+    Joint i's origin is F_{i-1} Rz(offset_i) (F_0 = I), the flange's is F_n (module docstring).
+    """
+    dh = np.asarray(robot.dh)
+    fixed = [fixed_part(a, alpha, d) for a, alpha, d, _ in dh]
+    origins = [(fixed[i - 1] if i > 0 else np.eye(4)) @ _rot_z(dh[i, 3]) for i in range(robot.n)]
+    return origins + [fixed[-1]]
+
+
+def joint_transforms(robot, q) -> list[JointTransform]:
+    """What robot_state_publisher publishes for ``robot_urdf(robot)`` at joint angles q (n,) rad:
+    one transform per URDF joint (joint1 .. joint<n>, then the fixed ``flange``), each
+    T(parent <- child) = origin Rz(q_i), parent and child named as in the URDF (base_link ..
+    tool0). Their product from base_link to tool0 is ``robot.fkine(q)``.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape != (robot.n,):
+        raise ValueError(f"joint_transforms: expected {robot.n} joint angles, got shape {q.shape}")
+    names = link_names(robot.n)
+    origins = joint_origins(robot)
+    out = [JointTransform(robot.joints[i].name, names[i], names[i + 1],
+                          origins[i] @ _rot_z(q[i])) for i in range(robot.n)]
+    out.append(JointTransform("flange", names[robot.n], names[robot.n + 1], origins[-1]))
+    return out
+
+
 def robot_urdf(robot) -> str:
     """URDF (string) of ``robot``: revolute joints named as the robot's, ``tool0`` = DH frame n.
 
@@ -117,6 +155,7 @@ def robot_urdf(robot) -> str:
     names = link_names(n)
     # fixed[i] = the fixed part of DH step i+1, T(frame i+1 <- intermediate frame of link i+1).
     fixed = [fixed_part(a, alpha, d) for a, alpha, d, _ in dh]
+    origins = joint_origins(robot)
     lines = [f'<?xml version="1.0"?>\n<robot name={quoteattr(robot.name)}>\n',
              '  <material name="link"><color rgba="0.9 0.5 0.1 1"/></material>\n',
              '  <material name="joint"><color rgba="0.2 0.2 0.2 1"/></material>\n',
@@ -126,7 +165,7 @@ def robot_urdf(robot) -> str:
         parent = names[i]
         # Joint i+1 rotates about z of DH frame i = z of the parent's frame after the parent's
         # fixed part; joint 1's parent is base_link = DH frame 0 itself.
-        origin = (fixed[i - 1] if i > 0 else np.eye(4)) @ _rot_z(dh[i, 3])
+        origin = origins[i]
         limits = joint.limits
         kind = "revolute" if limits.position is not None else "continuous"
         lower, upper = limits.position if limits.position is not None else (0.0, 0.0)
@@ -145,7 +184,7 @@ def robot_urdf(robot) -> str:
                 _joint_visual(), '  </link>\n']
         lines += body
     lines.append(f'  <joint name="flange" type="fixed"><parent link="{names[n]}"/>'
-                 f'<child link="tool0"/>{_origin(fixed[n - 1])}</joint>\n')
+                 f'<child link="tool0"/>{_origin(origins[n])}</joint>\n')
     lines.append('  <link name="tool0"/>\n</robot>\n')
     return "".join(lines)
 

@@ -278,7 +278,10 @@ def _run_dds(prepared: Prepared) -> Path:
         # All four start at once: the nodes gate themselves (the controller waits for the
         # trajectory and for its readers, the simulator for its readers), so nothing is
         # published before the recorder listens.
-        start("recorder", {"output": str(bag_path)}, params=False)
+        # the recorder writes /tf for the plant's URDF joints
+        start("recorder", {"output": str(bag_path), "robot_description_file":
+                           prepared.parameters["arm_simulator"]["robot_description_file"]},
+              params=False)
         start("planner")
         start("controller")
         simulator = start("simulator")

@@ -8,9 +8,16 @@ Parameters:
   output (string): bag directory to create; it must not exist.
   flush_period (double, s): the bag file is flushed this often, so a SIGKILL loses at most the
       messages of the last period (rebuild the bag with ``python -m arm_motion.bag recover``).
+  robot_description_file (string): the plant's robot YAML ('' = config/robot.yaml, relative
+      to config/), whose URDF joints ``/tf`` carries.
 
 Messages are taken serialized (raw CDR) and written as received, stamped with the node's clock
-(``use_sim_time`` as usual). SIGINT or SIGTERM closes the bag and exits 0.
+(``use_sim_time`` as usual). ``/tf`` (in the default topics) is not subscribed to: for every
+``/joint_states`` sample the recorder writes one ``tf2_msgs/msg/TFMessage`` itself, one
+transform per URDF joint of ``arm-motion urdf`` (``arm_motion.tf``), stamped with the state's
+sim time and written with the state's bag timestamp, so that ``ros2 bag play`` gives RViz and
+Foxglove the arm with ``/robot_description``. A state whose joint names are not the robot's
+gets no /tf (said once in the log). SIGINT or SIGTERM closes the bag and exits 0.
 """
 from __future__ import annotations
 
@@ -20,6 +27,8 @@ import sys
 import time
 from datetime import datetime
 from functools import partial
+
+import numpy as np
 
 from arm_motion.bag import SUITE_TOPICS, BagError, BagWriter
 from arm_ros import contract
@@ -48,6 +57,10 @@ def parse_topics(entries: list[str]) -> dict[str, tuple[str, str]]:
             raise BagError(f"parameter topics: {name} is not a topic of the suite "
                            f"({', '.join(SUITE_TOPICS)}); give its type as '{name}:pkg/msg/Type'")
     return topics
+
+
+# Topics the recorder writes itself (derived from another topic), never subscribed to.
+DERIVED = {contract.TF.name: contract.JOINT_STATES.name}
 
 
 def _message_class(msgtype: str):
@@ -84,19 +97,64 @@ def _make_node(context=None):
                                f"got {self.flush_period}")
             if not output:
                 output = f"bag-{datetime.now():%Y%m%d-%H%M%S}"
+            description = self.declare_parameter("robot_description_file", "").value
             topics = parse_topics(list(entries))
             for name in topics:
                 validate_full_topic_name(name)  # before the bag exists, not after
-            classes = {name: _message_class(msgtype) for name, (msgtype, _) in topics.items()}
+            derived = {name for name in topics if name in DERIVED}
+            for name in derived:
+                if DERIVED[name] not in topics:
+                    raise BagError(f"parameter topics: {name} is written from "
+                                   f"{DERIVED[name]}: record that too")
+            self.tf = None
+            if contract.TF.name in derived:
+                from arm_motion.tf import TfEncoder
+                from arm_ros.nodeutil import StartupError, load_robot
+                try:
+                    self.tf = TfEncoder(load_robot(description))
+                except StartupError as error:
+                    raise BagError(f"parameter {error}") from None
+            self._tf_index = {}  # joint names of a state -> their robot order (None: unusable)
+            subscribed = {name: spec for name, spec in topics.items() if name not in derived}
+            classes = {name: _message_class(msgtype)
+                       for name, (msgtype, _) in subscribed.items()}
             self.bag = BagWriter(output, topics)
-            for name, (_, kind) in topics.items():
-                self.create_subscription(classes[name], name, partial(self._on_message, name),
-                                         _qos(kind), raw=True)
+            for name, (_, kind) in subscribed.items():
+                callback = (self._on_state if name == contract.JOINT_STATES.name and self.tf
+                            else partial(self._on_message, name))
+                self.create_subscription(classes[name], name, callback, _qos(kind), raw=True)
             self.get_logger().info(f"recording {len(topics)} topics to {self.bag.path} "
                                    f"(flush every {self.flush_period} s)")
 
         def _on_message(self, topic: str, data: bytes) -> None:
             self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+
+        def _on_state(self, data: bytes) -> None:
+            """A /joint_states sample, and its /tf with the same bag timestamp."""
+            from rclpy.serialization import deserialize_message
+            from sensor_msgs.msg import JointState
+
+            now = self.get_clock().now().nanoseconds
+            self.bag.write(contract.JOINT_STATES.name, now, data)
+            msg = deserialize_message(data, JointState)
+            names = tuple(msg.name)
+            if names not in self._tf_index:
+                self._tf_index[names] = self._robot_order(names)
+            index = self._tf_index[names]
+            if index is None or len(msg.position) != len(names):
+                return
+            position = np.asarray(msg.position, dtype=float)[index]
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self.bag.write(contract.TF.name, now, self.tf.cdr(position, stamp))
+
+        def _robot_order(self, names: tuple[str, ...]):
+            expected = self.tf.robot.joint_names
+            if sorted(names) != sorted(expected):
+                self.get_logger().warning(
+                    f"/joint_states names {list(names)} are not the robot's {expected}: no /tf "
+                    f"for such states")
+                return None
+            return [names.index(name) for name in expected]
 
         def total(self) -> int:
             return sum(self.bag.counts.values())

@@ -103,8 +103,15 @@ ROBOT_DESCRIPTION = Topic(
     "/robot_description", "std_msgs/msg/String", LATCHED, SIMULATOR, (RECORDER,),
     "the URDF of `arm-motion urdf` for the plant's description")
 
+# In the bag the recorder writes it itself, from each /joint_states sample it records (it is not
+# on the wire unless a simulator publishes it live; the recorder never subscribes to it).
+TF = Topic(
+    "/tf", "tf2_msgs/msg/TFMessage", STREAM, RECORDER, (),
+    "one transform per URDF joint (base_link .. tool0, the fixed flange included) for every "
+    "/joint_states sample, stamped with its sim time, as robot_state_publisher would publish")
+
 TOPICS: tuple[Topic, ...] = (JOINT_STATES, CLOCK_TOPIC, COMMANDS, TRAJECTORY, REFERENCE, ERROR,
-                             OUTPUT, PLANNED_PATH, CARTESIAN_PATH, ROBOT_DESCRIPTION)
+                             OUTPUT, PLANNED_PATH, CARTESIAN_PATH, ROBOT_DESCRIPTION, TF)
 BY_NAME: dict[str, Topic] = {topic.name: topic for topic in TOPICS}
 # what the recorder takes by default: everything the suite's nodes publish
 RECORDED: tuple[Topic, ...] = tuple(t for t in TOPICS if t.publisher != USER)

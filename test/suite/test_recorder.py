@@ -124,6 +124,8 @@ def _recorded(bag_path, messages):
     out = {}
     with Reader(bag_path) as reader:
         for connection, _, data in reader.messages():
+            if connection.topic not in messages:
+                continue  # /tf: the recorder's own, checked against fkine
             kind = type(messages[connection.topic][0])
             out.setdefault(connection.topic, []).append(deserialize_message(bytes(data), kind))
     return out
@@ -139,7 +141,7 @@ def _recording(launch, ros_context, tmp_path):
         publishers[topic].publish(messages[topic][0])
     bag_path = tmp_path / "bag"
     recorder = launch("recorder", parameters={"output": str(bag_path), "flush_period": 0.2})
-    assert recorder.wait_for_log("recording 9 topics", 20.0), recorder.log_tail()
+    assert recorder.wait_for_log("recording 10 topics", 20.0), recorder.log_tail()
     _wait_matched(publishers)
     return node, messages, publishers, bag_path, recorder
 
@@ -153,16 +155,18 @@ def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
     assert recorder.wait(10.0) == 0, recorder.log_tail()
     log = recorder.log_tail(50)
     assert "Traceback" not in log
-    total = sum(len(msgs) for msgs in messages.values())
+    n_states = len(messages["/joint_states"])
+    total = sum(len(msgs) for msgs in messages.values()) + n_states  # and one /tf per state
     assert "closed" in log and f"{total} messages" in log, log
 
     recorded = _recorded(bag_path, messages)
-    assert set(recorded) == set(SUITE_TOPICS)
+    assert set(recorded) == set(SUITE_TOPICS) - {"/tf"}
     for topic, msgs in messages.items():
         assert recorded[topic] == msgs, topic
 
     bag = read_bag(bag_path)
-    assert bag.counts == {topic: len(msgs) for topic, msgs in messages.items()}
+    assert bag.counts == {**{topic: len(msgs) for topic, msgs in messages.items()},
+                          "/tf": n_states}
     assert bag.types == {topic: spec[0] for topic, spec in SUITE_TOPICS.items()}
     states = bag["/joint_states"]
     assert states.names == NAMES
@@ -186,6 +190,15 @@ def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
     assert bag["/robot_description"] == ["<robot name='paper_arm'/>"]
     # Bag timestamps are the recorder's receive times: non-decreasing on each topic.
     assert np.all(np.diff(states.receive_time) >= 0.0)
+    # /tf: one message per state, its stamp, base_link -> tool0 = fkine of its positions
+    from arm_model import Robot
+    from arm_motion.tf import read_tf
+    robot = Robot.default()
+    tf = read_tf(bag_path)
+    assert [sample.stamp_ns for sample in tf] == list(states.stamp_ns)
+    for sample, msg in zip(tf, messages["/joint_states"]):
+        np.testing.assert_allclose(sample.compose("base_link", "tool0"), robot.fkine(msg.position),
+                                   rtol=0, atol=1e-9)
     node.destroy_node()
 
 
@@ -249,6 +262,8 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
     ({"flush_period": 0.0}, "parameter flush_period: expected a positive number"),
     ({"flush_period": "soon"}, "flush_period"),  # wrong type: rclpy's own message, one line
     ({"topics": '["/a b:std_msgs/msg/String"]'}, "Invalid topic name"),
+    ({"topics": '["/tf"]'}, "parameter topics: /tf is written from /joint_states"),
+    ({"robot_description_file": "nope.yaml"}, "robot_description_file: expected an existing"),
 ])
 def test_bad_parameters_are_one_clear_line(launch, tmp_path, parameters, message):
     recorder = launch("recorder", parameters={"output": str(tmp_path / "bag"), **parameters})
