@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed-$(if $(ROS_DISTRO),system-ros,ros-wheels)
 # DDS discovery stays on this machine: never start a node without it.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: all demo test bench clean
+.PHONY: all demo test bench clean browser
 
 all: test
 
@@ -26,8 +26,15 @@ $(STAMP): setup.py package.xml requirements-ros.txt
 demo: $(STAMP)
 	$(VENV)/bin/arm-motion compare --out runs/compare
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(PY) -m pytest -q
+
+# The viewer's browser test (test/suite/test_view.py) needs Debian's chromium: installed here
+# when missing and we are root; otherwise the test is skipped and says why.
+browser:
+	@command -v chromium >/dev/null || { \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	  else echo "chromium is not installed and this is not root: test/suite/test_view.py will be skipped (apt-get install chromium as root)"; fi; }
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'

@@ -19,9 +19,10 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
-                      "tqdm"],
+                      "tqdm", "viser", "yourdfpy"],
     extras_require={
-        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions"],
+        "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions",
+                 "websockets"],
         "bench": ["pin"],
     },
     zip_safe=True,

@@ -110,6 +110,19 @@ def _cmd_urdf(args) -> int:
     return 0
 
 
+def _cmd_view(args) -> int:
+    from arm_motion import view
+    if args.live and args.run_dir:
+        raise ValueError("view: give a RUN_DIR or --live, not both")
+    from arm_motion.bag import BagError
+    mode = "live" if args.live else "replay" if args.run_dir else "model"
+    try:
+        return view.serve(mode, run_dir=args.run_dir, robot_file=args.robot, host=args.host,
+                          port=args.port)
+    except BagError as error:  # a run directory without a readable bag: the user's mistake
+        raise ValueError(str(error)) from None
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="arm-motion", description=__doc__.splitlines()[0])
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -148,6 +161,22 @@ def parser() -> argparse.ArgumentParser:
                     help="joint angles (deg) the branch should be nearest (default zeros)")
     ik.add_argument("--robot", metavar="FILE")
     ik.set_defaults(func=_cmd_ik)
+
+    view = sub.add_parser(
+        "view", help="the arm in 3D in the browser: a recorded run, the live suite, or the model",
+        description="Serve a 3D view of the arm (viser) and print its URL; Ctrl-C stops it. "
+                    "RUN_DIR: replay a recorded run from its bag. --live: the running suite "
+                    "over DDS (ROS_DOMAIN_ID). Neither: the model alone, joint sliders and a "
+                    "draggable flange target solved by inverse kinematics.")
+    view.add_argument("run_dir", nargs="?", metavar="RUN_DIR",
+                      help="a run's output directory (or its bag/) to replay")
+    view.add_argument("--live", action="store_true", help="show the running suite over DDS")
+    view.add_argument("--robot", metavar="FILE",
+                      help="robot description YAML (default: the run's plant, or config/robot.yaml)")
+    view.add_argument("--host", default="127.0.0.1",
+                      help="address to serve on (default 127.0.0.1: this machine only)")
+    view.add_argument("--port", type=int, default=8080, metavar="N", help="port (default 8080)")
+    view.set_defaults(func=_cmd_view)
 
     urdf = sub.add_parser("urdf", help="print a URDF generated from the DH table")
     urdf.add_argument("--robot", metavar="FILE")
