@@ -38,6 +38,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output directory (default runs/<scenario>-<controller>-<time>/)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and arm.gif")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--view", action="store_true",
+                        help="watch it in the browser: a live 3D view while it runs, then its "
+                             "replay, on the same URL until Ctrl-C (arm-motion view)")
+    parser.add_argument("--view-port", type=int, default=8080, metavar="N",
+                        help="port of --view (default 8080)")
+    parser.add_argument("--view-host", default="127.0.0.1", metavar="ADDR",
+                        help="address of --view (default 127.0.0.1: this machine only)")
 
 
 def _options(args) -> orchestrator.RunOptions:
@@ -45,7 +52,9 @@ def _options(args) -> orchestrator.RunOptions:
         scenario=args.scenario, controller=args.controller, spline=args.spline, mode=args.mode,
         transport=args.transport, robot=args.robot, controller_robot=args.controller_robot,
         gains=args.gains, out=args.out, points_per_segment=args.points_per_segment,
-        progress=not args.quiet, plots=not args.no_plots, hold=args.hold)
+        progress=not args.quiet, plots=not args.no_plots, hold=args.hold,
+        view_port=args.view_port if getattr(args, "view", False) else None,
+        view_host=getattr(args, "view_host", "127.0.0.1"))
 
 
 def _cmd_run(args) -> int:
@@ -58,6 +67,10 @@ def _cmd_run(args) -> int:
     print("  max torque N m  " + " ".join(f"{x:.2f}" for x in m["max_abs_torque_nm"]))
     print(f"  output: {result.out_dir}/ (metrics.json, report.md"
           f"{', bag/' if result.bag else ''}{', plots' if result.plots else ''})")
+    if args.view and result.bag is not None:
+        from arm_motion import view
+        return view.serve("replay", run_dir=str(result.out_dir), host=args.view_host,
+                          port=args.view_port)
     return 0
 
 

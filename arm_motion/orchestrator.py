@@ -56,6 +56,10 @@ class RunOptions:
     # zoh: the torque held over each period, as the nodes do; continuous: the law evaluated at
     # every integrator stage, the paper's continuous-time Simulink set-up (in process only)
     hold: str = "zoh"
+    # a live 3D view of the run (arm-motion view --live) served on view_host:view_port while it
+    # runs (over DDS only); None: no viewer
+    view_port: int | None = None
+    view_host: str = "127.0.0.1"
 
     def __post_init__(self):
         for name, allowed in (("controller", CONTROL_LAWS), ("spline", SPLINES),
@@ -66,6 +70,8 @@ class RunOptions:
         if self.transport == "inproc" and self.mode == "realtime":
             raise ValueError("--mode realtime needs --transport dds (in process there is no wall "
                              "clock loop)")
+        if self.view_port is not None and self.transport != "dds":
+            raise ValueError("--view needs --transport dds (the live view reads the topics)")
         if self.hold == "continuous" and self.transport != "inproc":
             raise ValueError("--hold continuous needs --transport inproc (nodes exchange "
                              "sampled commands)")
@@ -274,6 +280,7 @@ def _run_dds(prepared: Prepared) -> Path:
 
     previous = {sig: signal.signal(sig, _raise_interrupted)
                 for sig in (signal.SIGINT, signal.SIGTERM)}
+    viewer = _start_viewer(options, env, logs) if options.view_port is not None else None
     try:
         # All four start at once: the nodes gate themselves (the controller waits for the
         # trajectory and for its readers, the simulator for its readers), so nothing is
@@ -295,10 +302,28 @@ def _run_dds(prepared: Prepared) -> Path:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if viewer is not None:
+            viewer.stop()
     failures = _shutdown(started)
     if failures:
         raise RunError(failures)
     return bag_path
+
+
+def _start_viewer(options: RunOptions, env: dict, logs: Path) -> NodeProcess:
+    """``arm-motion view --live`` on the run's domain, up (its URL printed) before any node
+    starts, so that it sees the run from its first state."""
+    import sys
+    url = f"http://{options.view_host}:{options.view_port}/"
+    viewer = NodeProcess("viewer", [sys.executable, "-m", "arm_motion", "view", "--live",
+                                    "--host", options.view_host,
+                                    "--port", str(options.view_port)], env, logs)
+    if not viewer.wait_for_log(url, _START_TIMEOUT_S):
+        viewer.stop()
+        raise RunError(f"the viewer did not start on {url}; its last lines:\n"
+                       f"{viewer.log_tail()}")
+    print(f"live view of the run: {url}", flush=True)
+    return viewer
 
 
 def _check_alive(started: dict, exclude=("simulator",)) -> None:

@@ -298,8 +298,7 @@ class Replay:
             if self.playing:
                 value = min(self.slider.value + float(self.speed.value) * (now - last),
                             self.slider.max)
-                self.slider.value = value
-                self.render(value)
+                self.slider.value = value  # its callback renders
                 if value >= self.slider.max:
                     self.playing = False
                     self.play.label = "Play"
@@ -333,19 +332,20 @@ class ModelView:
             low, high = limits if limits is not None else (-math.pi, math.pi)
             slider = gui.add_slider(f"{name} (deg)", min=round(math.degrees(low), 3),
                                     max=round(math.degrees(high), 3), step=0.1, initial_value=0.0)
-            slider.on_update(lambda _event: self._from_sliders())
+            slider.on_update(lambda _event: self.on_joints())
             self.sliders.append(slider)
         self.status = gui.add_markdown("")
         pose = robot.fkine(np.zeros(robot.n))
         self.target = scene.server.scene.add_transform_controls(
             "/target", scale=0.25, wxyz=_wxyz(pose[:3, :3]), position=pose[:3, 3])
-        self.target.on_update(lambda _event: self._from_target())
-        self._from_sliders()
+        self.target.on_update(lambda _event: self.on_target())
+        self.on_joints()
 
     def _q(self) -> np.ndarray:
         return np.radians([s.value for s in self.sliders])
 
-    def _from_sliders(self) -> None:
+    def on_joints(self) -> None:
+        """The sliders moved: forward kinematics; the target follows the flange."""
         if self.busy:
             return
         q = self._q()
@@ -358,7 +358,8 @@ class ModelView:
             self.busy = False
         self.status.content = self._describe(q, "forward kinematics")
 
-    def _from_target(self) -> None:
+    def on_target(self) -> None:
+        """The target moved: ikine from the current joints; a failure is shown, not raised."""
         if self.busy:
             return
         from scipy.spatial.transform import Rotation
@@ -463,7 +464,7 @@ class LiveView:
         stamp, q = state
         self.scene.show(q)
         self.scene.show_trace(np.array(trace))
-        lines = [f"**live: t = {stamp:.3f} s** ({len(trace)} states)"]
+        lines = [f"**live: t = {stamp:.3f} s**"]
         if reference is not None:
             self.scene.show_desired(reference)
             lines += ["", "e = q_d - q, deg: " + " ".join(f"{x:+.2e}"

@@ -120,12 +120,12 @@ def viewer(tmp_path):
     """Start ``arm-motion view ARGS`` on a free port of 127.0.0.1; returns its URL."""
     started = []
 
-    def start(*args):
+    def start(*args, env=None):
         port = _free_port()
         log = open(tmp_path / f"viewer-{port}.log", "w+")
         proc = subprocess.Popen([sys.executable, "-m", "arm_motion", "view", *map(str, args),
                                  "--host", "127.0.0.1", "--port", str(port)],
-                                stdout=log, stderr=subprocess.STDOUT)
+                                stdout=log, stderr=subprocess.STDOUT, env=env)
         started.append(proc)
         url = f"http://127.0.0.1:{port}/"
         deadline = time.monotonic() + 60
@@ -230,11 +230,14 @@ def _project(camera, point, rect) -> np.ndarray:
                      rect["top"] + 0.5 * rect["height"] - focal * (d @ upward) / depth])
 
 
-def _settled(tools: DevTools, ready, timeout: float = 90.0) -> np.ndarray:
-    """The first screenshot for which ``ready(image)`` holds and that equals the next one."""
+def _settled(tools: DevTools, ready, timeout: float = 90.0, between=None) -> np.ndarray:
+    """The first screenshot for which ``ready(image)`` holds and that equals the next one;
+    ``between()`` is called before each screenshot."""
     deadline = time.monotonic() + timeout
     previous = None
     while time.monotonic() < deadline:
+        if between is not None:
+            between()
         try:
             image = tools.screenshot()
         except RuntimeError:  # "Not attached to an active page" while the page (re)loads
@@ -314,3 +317,69 @@ def test_replay_in_chromium_puts_the_arm_where_fkine_does(recorded_run, viewer, 
     e = np.degrees(tracking.q_d[k] - tracking.q[k])
     for name, value in zip(robot.joint_names, e):
         assert f"{name} {value:+.3e}" in text, (name, text)
+
+
+def _canvas(tools: DevTools) -> dict:
+    return tools.evaluate("""(() => {
+        const c = [...document.querySelectorAll('canvas')].sort(
+            (a, b) => b.width * b.height - a.width * a.height)[0].getBoundingClientRect();
+        return {left: c.left, top: c.top, width: c.width, height: c.height}; })()""")
+
+
+def _both_balls(image) -> bool:
+    return _centre(image, FLANGE_HUE) is not None and _centre(image, BASE_HUE) is not None
+
+
+@pytest.mark.timeout(240)
+def test_live_view_in_chromium_shows_the_state_on_the_wire(viewer, browser, ros_context,
+                                                           ros_domain, tmp_path):
+    """view --live on the test's domain: a state published by the test is drawn at fkine."""
+    rclpy = pytest.importorskip("rclpy")
+    from sensor_msgs.msg import JointState
+
+    from arm_model import Robot
+    from arm_motion.processes import ros_environment
+    from arm_motion.view import default_camera
+
+    robot = Robot.default()
+    q = np.radians([40.0, -35.0, 55.0, 25.0, 50.0, -20.0])
+    node = rclpy.create_node("live_probe", context=ros_context)
+    publisher = node.create_publisher(JointState, "/joint_states", 10)
+    msg = JointState(name=robot.joint_names, position=list(q))
+    msg.header.stamp.sec = 2
+    url = viewer("--live", env=ros_environment(ros_domain))
+    browser.call("Page.navigate", url=url)
+    image = _settled(browser, lambda im: _both_balls(im) and "live: t = 2.000 s" in
+                     (browser.evaluate("document.body.innerText") or ""),
+                     between=lambda: publisher.publish(msg))
+    _save(image, tmp_path / "live.png")
+    rect, camera = _canvas(browser), default_camera(robot)
+    seen_base, seen_flange = _centre(image, BASE_HUE), _centre(image, FLANGE_HUE)
+    base = _project(camera, [0.0, 0.0, 0.0], rect)
+    flange = _project(camera, robot.fkine(q)[:3, 3], rect)
+    assert np.linalg.norm(seen_base - base) < PIXEL_TOLERANCE, (seen_base, base)
+    assert np.linalg.norm(seen_flange - flange) < PIXEL_TOLERANCE, (seen_flange, flange)
+    node.destroy_node()
+
+
+@pytest.mark.timeout(240)
+def test_model_view_in_chromium_draws_fkine_of_the_sliders(viewer, browser, tmp_path):
+    """view --robot FILE: the arm at the sliders' joints (all zero at start) where fkine puts it,
+    one slider per joint."""
+    from arm_model import Robot, config_file
+    from arm_motion.view import default_camera
+
+    robot_file = config_file("robot.yaml")
+    robot = Robot.from_yaml(robot_file)
+    url = viewer("--robot", robot_file)
+    browser.call("Page.navigate", url=url)
+    image = _settled(browser, lambda im: _both_balls(im) and "forward kinematics" in
+                     (browser.evaluate("document.body.innerText") or ""))
+    _save(image, tmp_path / "model.png")
+    assert browser.evaluate("document.querySelectorAll('[role=slider]').length") == robot.n
+    rect, camera = _canvas(browser), default_camera(robot)
+    seen_base, seen_flange = _centre(image, BASE_HUE), _centre(image, FLANGE_HUE)
+    base = _project(camera, [0.0, 0.0, 0.0], rect)
+    flange = _project(camera, robot.fkine(np.zeros(robot.n))[:3, 3], rect)
+    assert np.linalg.norm(seen_base - base) < PIXEL_TOLERANCE, (seen_base, base)
+    assert np.linalg.norm(seen_flange - flange) < PIXEL_TOLERANCE, (seen_flange, flange)
