@@ -225,51 +225,119 @@ def frame_indices(count: int, max_frames: int) -> np.ndarray:
     return np.unique(np.linspace(0, count - 1, min(count, max_frames)).round().astype(int))
 
 
-def animate_arm(robot, t, q, path, planned=None, max_frames: int = 100,
-                fps: float | None = None) -> Path:
-    """Write a GIF of the arm: links drawn through the DH frame origins ``robot.frames(q)``.
+_GIF_PX = 640
+_LIGHT_AMBIENT = 0.4
 
-    t: (N,) s; q: (N, n) rad; planned: (P, 3) m planned flange path, drawn dashed beside the
-    arm with the executed trace growing behind the flange. At most max_frames frames; fps
+
+def _rgb(colour) -> np.ndarray:
+    return np.asarray(colour[:3], dtype=float) / 255.0
+
+
+class ArmSolids:
+    """The viewer's arm (``arm_motion.view``) as triangles for matplotlib: the URDF's visuals
+    (yourdfpy's meshes and material colours) and the base and flange balls, posed by the URDF's
+    forward kinematics, shaded by a Lambert light from beside the camera."""
+
+    def __init__(self, robot, urdf_text: str | None = None, camera=None):
+        import io
+
+        import trimesh
+        import yourdfpy
+
+        from arm_model.urdf import robot_urdf
+        from arm_motion import view
+
+        self.urdf = yourdfpy.URDF.load(io.StringIO(urdf_text or robot_urdf(robot)),
+                                       build_scene_graph=True, load_meshes=True)
+        self.camera = camera or view.default_camera(robot)
+        eye = np.asarray(self.camera.position, dtype=float) - np.asarray(self.camera.look_at)
+        eye /= np.linalg.norm(eye)
+        left = np.cross(eye, [0.0, 0.0, 1.0])  # seen from the camera, to the left
+        light = eye + 0.7 * left / np.linalg.norm(left) + np.array([0.0, 0.0, 0.9])
+        self.light = light / np.linalg.norm(light)  # from above, left of the camera
+        self.base_ball = trimesh.creation.icosphere(subdivisions=2, radius=view.BASE_BALL_M)
+        self.flange_ball = trimesh.creation.icosphere(subdivisions=2, radius=view.FLANGE_BALL_M)
+        self.ball_colours = (_rgb(view.BASE_COLOUR), _rgb(view.FLANGE_COLOUR))
+
+    def triangles(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(F, 3, 3) m triangles in the base frame and their shaded RGB colours (F, 3) at q."""
+        self.urdf.update_cfg(np.asarray(q, dtype=float))
+        parts, colours = [], []
+        for mesh in self.urdf.scene.dump():
+            parts.append(mesh.triangles)
+            colours.append(np.repeat(_rgb(mesh.visual.main_color)[None], len(mesh.faces), 0))
+        tool = self.urdf.get_transform("tool0", "base_link")
+        for ball, colour, pose in ((self.base_ball, self.ball_colours[0], np.eye(4)),
+                                   (self.flange_ball, self.ball_colours[1], tool)):
+            parts.append(ball.triangles + pose[:3, 3])
+            colours.append(np.repeat(colour[None], len(ball.faces), 0))
+        triangles, colours = np.concatenate(parts), np.concatenate(colours)
+        normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        lit = _LIGHT_AMBIENT + (1.0 - _LIGHT_AMBIENT) * np.clip(normals @ self.light, 0.0, 1.0)
+        return triangles, colours * lit[:, None]
+
+    def view(self, ax) -> None:
+        """Look at the scene as the viewer's camera does: its direction and field of view."""
+        eye = np.asarray(self.camera.position, dtype=float) - np.asarray(self.camera.look_at)
+        ax.view_init(elev=math.degrees(math.atan2(eye[2], math.hypot(eye[0], eye[1]))),
+                     azim=math.degrees(math.atan2(eye[1], eye[0])))
+        ax.set_proj_type("persp", focal_length=1.0 / math.tan(0.5 * self.camera.fov))
+
+
+def animate_arm(robot, t, q, path, planned=None, max_frames: int = 100,
+                fps: float | None = None, urdf_text: str | None = None) -> Path:
+    """Write a 640 x 640 px GIF of the arm as ``arm-motion view`` shows it: the URDF's links as
+    shaded solids (``urdf_text``, default the URDF of ``robot``), the base and flange balls,
+    seen from the viewer's camera direction, the planned flange path (green) and the executed
+    trace (blue) growing behind the flange.
+
+    t: (N,) s; q: (N, n) rad; planned: (P, 3) m, base frame. At most max_frames frames; fps
     default: real time, kept within 5..25 frames per second.
     """
     from matplotlib.animation import PillowWriter
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from arm_motion import view
 
     t = np.asarray(t, dtype=float)
     index = frame_indices(len(t), max_frames)
-    origins = np.array([robot.frames(qk)[:, :3, 3] for qk in np.asarray(q)[index]])
-    trace = origins[:, -1]
+    q = np.asarray(q, dtype=float)[index]
+    solids = ArmSolids(robot, urdf_text)
+    trace = np.array([robot.fkine(qk)[:3, 3] for qk in q])
     if fps is None:
         span = float(t[index[-1]] - t[index[0]])
         fps = len(index) / span if span > 0 else 10.0
     fps = float(np.clip(fps, 5.0, 25.0))
 
     # No layout engine: re-running it on every frame would dominate the time to write the GIF.
-    fig = _figure(4.5, 4.5, layout=None)
-    ax = fig.add_subplot(projection="3d")
-    # Fixed limits over the whole motion (and the planned path), equal scale on the three axes.
-    _equal_axes(ax, [origins.reshape(-1, 3)] + ([planned] if planned is not None and len(planned)
-                                                else []), margin=1.1)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_major_locator(MaxNLocator(3))  # tick labels are most of the drawing time
+    fig = _figure(_GIF_PX / _DPI, _GIF_PX / _DPI, layout=None)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 0.94), projection="3d")
+    solids.view(ax)
+    origins = np.array([robot.frames(qk)[:, :3, 3] for qk in q]).reshape(-1, 3)
+    _equal_axes(ax, [origins] + ([planned] if planned is not None and len(planned) else []),
+                margin=1.15)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_axis_off()
     if planned is not None and len(planned):
-        ax.plot(planned[:, 0], planned[:, 1], planned[:, 2], "--", color="C2", lw=1,
-                label="planned path")
-    (links,) = ax.plot([], [], [], "o-", color="C1", lw=3, ms=4, label="arm")
-    (executed,) = ax.plot([], [], [], color="C0", lw=1, label="executed")
-    label = ax.set_title("")
+        ax.plot(planned[:, 0], planned[:, 1], planned[:, 2], color=_rgb(view.PLANNED_COLOUR),
+                lw=1.5, label="planned path")
+    (executed,) = ax.plot([], [], [], color=_rgb(view.TRACE_COLOUR), lw=1.5, label="executed")
+    label = fig.suptitle("", y=0.98)
     ax.legend(loc="upper left", fontsize="small")
+    arm = None
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     # The writer driven directly: FuncAnimation would draw every frame twice.
     writer = PillowWriter(fps=fps)
-    with writer.saving(fig, str(path), dpi=72):
-        for k, p in enumerate(origins):
-            links.set_data_3d(p[:, 0], p[:, 1], p[:, 2])
+    with writer.saving(fig, str(path), dpi=_DPI):
+        for k, qk in enumerate(q):
+            if arm is not None:
+                arm.remove()
+            triangles, colours = solids.triangles(qk)
+            arm = ax.add_collection3d(Poly3DCollection(triangles, facecolors=colours,
+                                                       edgecolors=colours, linewidths=0.3))
             executed.set_data_3d(trace[:k + 1, 0], trace[:k + 1, 1], trace[:k + 1, 2])
             label.set_text(f"t = {t[index[k]]:.2f} s")
             writer.grab_frame()

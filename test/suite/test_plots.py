@@ -143,9 +143,20 @@ def test_every_plot_of_a_run_from_a_bag(robot, tmp_path):
     for name, file in written.items():
         assert file == tmp_path / "plots" / name and file.stat().st_size > 5_000, name
     with Image.open(written["arm.gif"]) as gif:
-        assert gif.format == "GIF" and gif.n_frames == 12
+        assert gif.format == "GIF" and gif.n_frames == 12 and gif.size == (640, 640)
         # 1 s of motion in 12 frames: real time is 12 fps, i.e. about 83 ms a frame
         assert gif.info["duration"] == pytest.approx(1000 / 12, abs=10)
+        # the viewer's scene: the base (cyan) and flange (magenta) balls drawn, the flange
+        # moving with the arm
+        centres = []
+        for frame in (0, 11):
+            gif.seek(frame)
+            rgb = np.asarray(gif.convert("RGB")).astype(int)
+            magenta = (rgb[..., 0] > 120) & (rgb[..., 2] > 120) & (rgb[..., 1] < 60)
+            cyan = (rgb[..., 0] < 60) & (rgb[..., 1] > 100) & (rgb[..., 2] > 100)
+            assert magenta.sum() > 100 and cyan.sum() > 100, frame
+            centres.append([np.argwhere(m).mean(axis=0) for m in (magenta, cyan)])
+        assert np.linalg.norm(centres[0][0] - centres[1][0]) > 5.0
     with Image.open(written["joint_tracking.png"]) as png:
         assert png.format == "PNG" and png.size == (1200, 520)
 
