@@ -508,6 +508,9 @@ def serve(mode: str, *, run_dir: str | None = None, robot_file: str | None = Non
                         if recording.planned is not None and len(recording.planned) else []))
         floor = min(-0.4 * reach(robot), lowest - 0.1)
     server = viser.ViserServer(host=host, port=port, verbose=False)
+    if port and server.get_port() != port:  # viser moves on to the next free port: we do not
+        server.stop()
+        raise ValueError(f"view: port {port} on {host} is in use; choose another with --port")
     # Our own handlers for both: a process started in the background may have SIGINT ignored
     previous = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     live = None

@@ -114,3 +114,14 @@ def test_run_with_view_serves_live_then_the_replay_until_interrupted(tmp_path, r
         if proc.poll() is None:
             proc.kill()
             proc.wait(5)
+
+
+def test_a_busy_port_is_one_line_and_exit_2(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "arm_motion", "view", "--port", str(port)],
+                              capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert f"arm-motion: error: view: port {port} on 127.0.0.1 is in use" in proc.stderr
