@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 
 from arm_motion.bag import Tracking, join_tracking, planned_positions, read_bag
 

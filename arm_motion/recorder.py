@@ -63,6 +63,24 @@ def parse_topics(entries: list[str]) -> dict[str, tuple[str, str]]:
 DERIVED = {contract.TF.name: contract.JOINT_STATES.name}
 
 
+def _robot(value: str):
+    """The robot of the robot_description_file parameter ('' = config/robot.yaml, a relative
+    path that is not a file is taken in config/); BagError naming the parameter."""
+    from pathlib import Path
+
+    from arm_model import Robot, config_file
+    path = config_file("robot.yaml") if not value else Path(value).expanduser()
+    if value and not path.is_absolute() and not path.is_file():
+        path = config_file(value)
+    if not path.is_file():
+        raise BagError(f"parameter robot_description_file: expected an existing file, got "
+                       f"{value!r} (resolved to {path})")
+    try:
+        return Robot.from_yaml(path)
+    except ValueError as error:  # DescriptionError names the file and key
+        raise BagError(f"parameter robot_description_file: {error}") from None
+
+
 def _message_class(msgtype: str):
     package, kind, name = msgtype.split("/")
     try:
@@ -109,11 +127,7 @@ def _make_node(context=None):
             self.tf = None
             if contract.TF.name in derived:
                 from arm_motion.tf import TfEncoder
-                from arm_ros.nodeutil import StartupError, load_robot
-                try:
-                    self.tf = TfEncoder(load_robot(description))
-                except StartupError as error:
-                    raise BagError(f"parameter {error}") from None
+                self.tf = TfEncoder(_robot(description))
             self._tf_index = {}  # joint names of a state -> their robot order (None: unusable)
             subscribed = {name: spec for name, spec in topics.items() if name not in derived}
             classes = {name: _message_class(msgtype)

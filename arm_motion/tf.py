@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from arm_model.urdf import joint_transforms
+from arm_ros import contract
 
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
@@ -115,7 +116,8 @@ class TfEncoder:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
         stamp = types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
         translation, quat = self.poses(q)
-        vector, quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+        vector = types["geometry_msgs/msg/Vector3"]
+        quaternion = types["geometry_msgs/msg/Quaternion"]
         transforms = [types["geometry_msgs/msg/TransformStamped"](
             header=types["std_msgs/msg/Header"](stamp=stamp, frame_id=parent),
             child_frame_id=child,
@@ -153,7 +155,7 @@ class TfSample:
         return out
 
 
-def read_tf(bag_path: str | Path, topic: str = "/tf") -> list[TfSample]:
+def read_tf(bag_path: str | Path, topic: str = contract.TF.name) -> list[TfSample]:
     """Every message of ``topic`` (tf2_msgs/msg/TFMessage) in a bag, in bag order."""
     from rosbags.rosbag2 import Reader
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from arm_model import IKError, Robot
 from arm_model.urdf import link_names, robot_urdf
+from arm_ros import contract
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
@@ -213,16 +214,18 @@ def load_recording(run_dir: str | Path) -> Recording:
     run_dir = Path(run_dir)
     bag_dir = run_dir / "bag" if (run_dir / "bag").is_dir() else run_dir
     bag = read_bag(bag_dir)
-    if "/joint_states" not in bag or not len(bag["/joint_states"]):
-        raise BagError(f"{bag_dir}: no /joint_states in the bag: nothing to replay")
-    if "/arm_controller/controller_state/reference" in bag:
+    state, reference = contract.JOINT_STATES.name, contract.REFERENCE.name
+    if state not in bag or not len(bag[state]):
+        raise BagError(f"{bag_dir}: no {state} in the bag: nothing to replay")
+    if reference in bag:
         tracking = join_tracking(bag)
         t, names, q, q_d = tracking.t, tracking.joint_names, tracking.q, tracking.q_d
     else:
-        states = bag["/joint_states"]
+        states = bag[state]
         t, names, q, q_d = states.stamp, states.names, states.position, None
-    description = bag["/robot_description"] if "/robot_description" in bag else []
-    planned = planned_positions(bag) if "/arm_planner/planned_path" in bag else None
+    description = bag[contract.ROBOT_DESCRIPTION.name] \
+        if contract.ROBOT_DESCRIPTION.name in bag else []
+    planned = planned_positions(bag) if contract.PLANNED_PATH.name in bag else None
     return Recording(np.asarray(t), list(names), np.asarray(q), q_d, planned,
                      description[-1] if description else None)
 
@@ -239,7 +242,7 @@ class Replay:
     def __init__(self, scene: ArmScene, recording: Recording):
         self.scene, self.rec = scene, recording
         robot = scene.robot
-        index = _ordered(recording.joint_names, robot, "the bag's /joint_states")
+        index = _ordered(recording.joint_names, robot, f"the bag's {contract.JOINT_STATES.name}")
         self.q = recording.q[:, index]
         self.q_d = None if recording.q_d is None else recording.q_d[:, index]
         self.t = recording.t - recording.t[0]
@@ -392,89 +395,46 @@ class ModelView:
 
 
 class LiveView:
-    """The running suite: the newest /joint_states, the trace since start, the planned path and
-    the desired pose (the controller's reference). Subscriptions are best effort, so the viewer
-    never holds up a reliable writer (it only ever needs the newest sample)."""
+    """The running suite (``arm_ros.live.LiveFeed``): the newest state, the flange trace since
+    the viewer started, the planned path and the desired pose from the controller's
+    reference."""
 
     def __init__(self, scene: ArmScene, domain: int | None = None):
-        import os
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # before any node exists
-        import rclpy
-        from nav_msgs.msg import Path as PathMsg
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
+        from arm_ros.live import LiveFeed
 
         self.scene = scene
-        self.context = rclpy.context.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("arm_viewer", context=self.context)
-        newest = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.state = None
-        self.reference = None
-        self.planned = None
+        self.feed = LiveFeed(scene.robot.joint_names, domain)
         self.trace: list[np.ndarray] = []
-        self.lock = threading.Lock()
-        self.node.create_subscription(JointState, "/joint_states", self._on_state, newest)
-        self.node.create_subscription(JointState, "/arm_controller/controller_state/reference",
-                                      self._on_reference, newest)
-        self.node.create_subscription(PathMsg, "/arm_planner/planned_path", self._on_path, latched)
-        self.status = scene.server.gui.add_markdown("waiting for /joint_states ...")
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.index = None
-
-    def _on_state(self, msg) -> None:
-        robot = self.scene.robot
-        if self.index is None:
-            try:
-                self.index = _ordered(list(msg.name), robot, "/joint_states")
-            except ValueError as error:
-                self.status.content = f"**{error}**"
-                return
-        if len(msg.position) != len(msg.name):
-            return
-        q = np.asarray(msg.position, dtype=float)[self.index]
-        with self.lock:
-            self.state = (msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, q)
-            self.trace.append(robot.fkine(q)[:3, 3])
-
-    def _on_reference(self, msg) -> None:
-        if self.index is not None and len(msg.position) == len(self.index):
-            with self.lock:
-                self.reference = np.asarray(msg.position, dtype=float)[self.index]
-
-    def _on_path(self, msg) -> None:
-        self.planned = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
-                                 for p in msg.poses]).reshape(-1, 3)
+        self.status = scene.server.gui.add_markdown(
+            f"waiting for {contract.JOINT_STATES.name} ...")
+        self.state = self.reference = None
 
     def spin_once(self, timeout: float) -> None:
         """Take what arrived for up to ``timeout`` s, then redraw from the newest sample."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
-        with self.lock:
-            state, reference, trace = self.state, self.reference, list(self.trace)
-        if self.planned is not None:
-            self.scene.show_planned(self.planned)
-            self.planned = None
+        self.feed.spin(timeout)
+        state, states, reference, planned, problem = self.feed.take()
+        robot = self.scene.robot
+        self.trace += [robot.fkine(q)[:3, 3] for q in states]
+        if planned is not None:
+            self.scene.show_planned(planned)
+        if problem is not None:
+            self.status.content = f"**{problem}**"
+        self.state = state or self.state
+        self.reference = reference if reference is not None else self.reference
         if state is None:
             return
         stamp, q = state
         self.scene.show(q)
-        self.scene.show_trace(np.array(trace))
+        self.scene.show_trace(np.array(self.trace))
         lines = [f"**live: t = {stamp:.3f} s**"]
-        if reference is not None:
-            self.scene.show_desired(reference)
-            lines += ["", "e = q_d - q, deg: " + " ".join(f"{x:+.2e}"
-                                                     for x in np.degrees(reference - q))]
+        if self.reference is not None:
+            self.scene.show_desired(self.reference)
+            lines += ["", "e = q_d - q, deg: " + " ".join(
+                f"{x:+.2e}" for x in np.degrees(self.reference - q))]
         self.status.content = "\n".join(lines)
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
+        self.feed.close()
 
 
 # ----------------------------------------------------------------------------------------------
