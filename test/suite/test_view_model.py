@@ -125,3 +125,48 @@ def test_a_busy_port_is_one_line_and_exit_2(tmp_path):
                               capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert f"arm-motion: error: view: port {port} on 127.0.0.1 is in use" in proc.stderr
+
+
+def _recording(robot, duration=1.0, rate=100):
+    from arm_motion.view import Recording
+    t = 5.0 + np.arange(int(duration * rate) + 1) / rate  # sim time need not start at 0
+    q = np.radians([30.0, -45.0, 60.0, 20.0, 45.0, -30.0]) * (t - t[0])[:, None] / duration
+    q_d = q + np.radians(1e-3) * np.arange(1, robot.n + 1)
+    planned = np.array([robot.fkine(qk)[:3, 3] for qk in q[::10]])
+    # joint names in another order than the robot's: the replay reorders them
+    order = list(reversed(range(robot.n)))
+    return Recording(t, [robot.joint_names[j] for j in order], q[:, order], q_d[:, order],
+                     planned, None)
+
+
+def test_replay_slider_play_pause_and_speed(robot, server):
+    import time
+
+    from arm_motion.view import Replay
+    replay = Replay(ArmScene(server, robot), _recording(robot))
+    q_end = np.radians([30.0, -45.0, 60.0, 20.0, 45.0, -30.0])
+    assert replay.slider.max == pytest.approx(1.0)
+    replay.slider.value = 0.505  # between samples: the last one at or before it is shown
+    np.testing.assert_allclose(replay.scene.q, 0.5 * q_end, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(replay.scene.urdf.get_transform("tool0", "base_link"),
+                               robot.fkine(0.5 * q_end), rtol=0, atol=1e-9)
+    text = replay.error.content
+    assert "t = 0.500 s" in text and "sample 51 of 101" in text
+    for j, name in enumerate(robot.joint_names):
+        assert f"`{name}` {1e-3 * (j + 1):+.3e}" in text
+    # Play runs to the end and stops there; Pause holds the time
+    replay.speed.value = "4"
+    replay.toggle()
+    assert replay.play.label == "Pause"
+    deadline = time.monotonic() + 20
+    while replay.playing and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not replay.playing and replay.play.label == "Play"
+    assert replay.slider.value == pytest.approx(1.0)
+    np.testing.assert_allclose(replay.scene.q, q_end, rtol=0, atol=1e-12)
+    replay.toggle()  # from the end, Play starts again from 0
+    assert replay.playing and replay.slider.value < 0.5
+    replay.toggle()
+    held = replay.slider.value
+    time.sleep(0.3)
+    assert not replay.playing and replay.slider.value == held
