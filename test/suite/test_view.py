@@ -40,7 +40,7 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--remote-debugging-address=127.0.0.1", "--remote-debugging-port=0",
                   f"--window-size={WIDTH},{HEIGHT}", "--force-device-scale-factor=1"]
 # The landmark colours of arm_motion.view: hue in degrees
-BASE_HUE, FLANGE_HUE = 185.5, 300.0
+BASE_HUE, FLANGE_HUE, PATH_HUE = 185.5, 300.0, 130.0
 PIXEL_TOLERANCE = 3.0
 
 
@@ -179,12 +179,17 @@ def _hsv(image: np.ndarray) -> np.ndarray:
     return rgb_to_hsv(image.astype(float) / 255.0)
 
 
+def _hue_pixels(image: np.ndarray, hue_deg: float, tolerance_deg: float = 12.0) -> np.ndarray:
+    """Pixels of one saturated colour (hue within the tolerance)."""
+    hsv = _hsv(image)
+    distance = np.abs((hsv[..., 0] * 360.0 - hue_deg + 180.0) % 360.0 - 180.0)
+    return (distance < tolerance_deg) & (hsv[..., 1] > 0.45) & (hsv[..., 2] > 0.2)
+
+
 def _hue_mask(image: np.ndarray, hue_deg: float, tolerance_deg: float = 12.0) -> np.ndarray:
     """The largest connected region of one landmark colour (holes, e.g. a highlight, filled)."""
     from scipy import ndimage
-    hsv = _hsv(image)
-    distance = np.abs((hsv[..., 0] * 360.0 - hue_deg + 180.0) % 360.0 - 180.0)
-    mask = (distance < tolerance_deg) & (hsv[..., 1] > 0.45) & (hsv[..., 2] > 0.2)
+    mask = _hue_pixels(image, hue_deg, tolerance_deg)
     labels, count = ndimage.label(mask)
     if count == 0:
         return mask
@@ -333,7 +338,8 @@ def _both_balls(image) -> bool:
 @pytest.mark.timeout(240)
 def test_live_view_in_chromium_shows_the_state_on_the_wire(viewer, browser, ros_context,
                                                            ros_domain, tmp_path):
-    """view --live on the test's domain: a state published by the test is drawn at fkine."""
+    """view --live on the test's domain: a state published by the test is drawn at fkine, a
+    planned path through its points."""
     rclpy = pytest.importorskip("rclpy")
     from sensor_msgs.msg import JointState
 
@@ -343,10 +349,27 @@ def test_live_view_in_chromium_shows_the_state_on_the_wire(viewer, browser, ros_
 
     robot = Robot.default()
     q = np.radians([40.0, -35.0, 55.0, 25.0, 50.0, -20.0])
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+
+    from arm_ros import contract
+    from arm_ros.qos import writer_qos
     node = rclpy.create_node("live_probe", context=ros_context)
-    publisher = node.create_publisher(JointState, "/joint_states", 10)
+    publisher = node.create_publisher(JointState, contract.JOINT_STATES.name,
+                                      writer_qos(contract.JOINT_STATES.qos))
     msg = JointState(name=robot.joint_names, position=list(q))
     msg.header.stamp.sec = 2
+    # a planned path away from the arm, latched as the planner publishes it
+    ends = np.array([[0.25, 0.45, -0.3], [0.55, 0.45, -0.3]])
+    path = PathMsg()
+    path.header.frame_id = "base_link"
+    for point in ends:
+        pose = PoseStamped()
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, point)
+        pose.pose.orientation.w = 1.0
+        path.poses.append(pose)
+    node.create_publisher(PathMsg, contract.PLANNED_PATH.name,
+                          writer_qos(contract.PLANNED_PATH.qos)).publish(path)
     url = viewer("--live", env=ros_environment(ros_domain))
     browser.call("Page.navigate", url=url)
     image = _settled(browser, lambda im: _both_balls(im) and "live: t = 2.000 s" in
@@ -359,6 +382,12 @@ def test_live_view_in_chromium_shows_the_state_on_the_wire(viewer, browser, ros_
     flange = _project(camera, robot.fkine(q)[:3, 3], rect)
     assert np.linalg.norm(seen_base - base) < PIXEL_TOLERANCE, (seen_base, base)
     assert np.linalg.norm(seen_flange - flange) < PIXEL_TOLERANCE, (seen_flange, flange)
+    # the planned path is drawn (green) through its points' projections
+    ys, xs = np.nonzero(_hue_pixels(image, PATH_HUE))
+    for point in (ends[0] * 0.75 + ends[1] * 0.25, ends.mean(axis=0)):
+        expected = _project(camera, point, rect)
+        nearest = np.min(np.hypot(xs - expected[0], ys - expected[1]))
+        assert nearest < PIXEL_TOLERANCE, (point, expected, nearest)
     node.destroy_node()
 
 
