@@ -185,7 +185,8 @@ def parser() -> argparse.ArgumentParser:
                       help="a run's output directory (or its bag/) to replay")
     view.add_argument("--live", action="store_true", help="show the running suite over DDS")
     view.add_argument("--robot", metavar="FILE",
-                      help="robot description YAML (default: the run's plant, or config/robot.yaml)")
+                      help="robot description YAML (default: the run's plant, or "
+                           "config/robot.yaml)")
     view.add_argument("--host", default="127.0.0.1",
                       help="address to serve on (default 127.0.0.1: this machine only)")
     view.add_argument("--port", type=int, default=8080, metavar="N", help="port (default 8080)")

@@ -254,6 +254,27 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
 
 
 @pytest.mark.timeout(60)
+def test_states_of_another_robot_get_no_tf_and_one_warning(launch, ros_context, tmp_path):
+    from sensor_msgs.msg import JointState
+    node = rclpy.create_node("probe", context=ros_context)
+    publisher = node.create_publisher(JointState, "/joint_states", QoSProfile(depth=100))
+    bag_path = tmp_path / "bag"
+    recorder = launch("recorder", parameters={"output": str(bag_path)})
+    assert recorder.wait_for_log("recording 10 topics", 20.0), recorder.log_tail()
+    _wait_matched({"/joint_states": publisher})
+    for k in range(3):
+        publisher.publish(JointState(name=list("abcdef"), position=[0.1 * k] * 6))
+    time.sleep(0.5)
+    recorder.signal(signal.SIGINT)
+    assert recorder.wait(10.0) == 0, recorder.log_tail()
+    log = recorder.log_tail(50)
+    assert log.count("are not the robot's") == 1, log
+    bag = read_bag(bag_path)
+    assert bag.counts["/joint_states"] == 3 and bag.counts["/tf"] == 0
+    node.destroy_node()
+
+
+@pytest.mark.timeout(60)
 @pytest.mark.parametrize("parameters, message", [
     ({"topics": ["joint_states"]}, "parameter topics: 'joint_states': expected an absolute"),
     ({"topics": ["/unknown"]}, "parameter topics: /unknown is not a topic of the suite"),

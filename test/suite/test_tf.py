@@ -38,7 +38,8 @@ def test_joint_transforms_are_the_urdf_joints_and_compose_to_fkine(robot, rng):
         # each one is what an independent URDF parser computes for that joint
         urdf.update_cfg(q)
         for joint in transforms:
-            np.testing.assert_allclose(joint.transform, urdf.get_transform(joint.child, joint.parent),
+            np.testing.assert_allclose(joint.transform,
+                                       urdf.get_transform(joint.child, joint.parent),
                                        rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="expected 6 joint angles"):
         joint_transforms(robot, np.zeros(5))
