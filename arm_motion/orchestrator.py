@@ -293,7 +293,7 @@ def _run_dds(prepared: Prepared) -> Path:
         start("controller")
         simulator = start("simulator")
         share_one_cpu([started["simulator"], started["controller"]],
-                      [started["recorder"], started["planner"]])
+                      [started["recorder"], started["planner"]] + ([viewer] if viewer else []))
         _supervise(simulator, started, duration, options.progress, domain)
     except _Interrupted as interrupt:
         _shutdown(started)

@@ -110,6 +110,9 @@ def test_run_with_view_serves_live_then_the_replay_until_interrupted(tmp_path, r
         assert f"live view of the running suite at {url}" in viewer_log
         proc.send_signal(signal.SIGINT)
         assert proc.wait(20) == 0
+        # the live viewer was ended by PID after the run, cleanly
+        viewer_log = (tmp_path / "run" / "logs" / "viewer.log").read_text()
+        assert "arm-motion view: stopped" in viewer_log and "Traceback" not in viewer_log
     finally:
         if proc.poll() is None:
             proc.kill()
