@@ -18,6 +18,18 @@ from arm_ros import contract
 NODE_NAME = "arm_viewer"
 
 
+def _transport(name: str) -> None:
+    """The suite's DDS transport settings for a node process, before rclpy.init: the
+    transport policy where arm_ros.node has it, else the Fast DDS profile of nodeutil."""
+    try:
+        from arm_ros.node import transport_policy
+    except ImportError:
+        from arm_ros.nodeutil import use_fastdds_profile
+        use_fastdds_profile()
+    else:
+        transport_policy(name)
+
+
 class LiveFeed:
     """Subscribes to /joint_states, the controller's reference and the planned path.
 
@@ -30,6 +42,7 @@ class LiveFeed:
 
     def __init__(self, joint_names: list[str], domain: int | None = None):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # before any node exists
+        _transport(NODE_NAME)
         import rclpy
         from nav_msgs.msg import Path
         from sensor_msgs.msg import JointState
