@@ -19,10 +19,10 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
-                      "tqdm"],
+                      "tqdm", "viser", "yourdfpy"],
     extras_require={
         "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions",
-                 "psutil"],
+                 "psutil", "websockets"],
         "bench": ["pin"],
     },
     zip_safe=True,

@@ -39,6 +39,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output directory (default runs/<scenario>-<controller>-<time>/)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and arm.gif")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--view", action="store_true",
+                        help="watch it in the browser: a live 3D view while it runs, then its "
+                             "replay, on the same URL until Ctrl-C (arm-motion view)")
+    parser.add_argument("--view-port", type=int, default=8080, metavar="N",
+                        help="port of --view (default 8080)")
+    parser.add_argument("--view-host", default="127.0.0.1", metavar="ADDR",
+                        help="address of --view (default 127.0.0.1: this machine only)")
     _add_interfaces_argument(parser)
 
 
@@ -64,7 +71,9 @@ def _options(args) -> orchestrator.RunOptions:
         scenario=args.scenario, controller=args.controller, spline=args.spline, mode=args.mode,
         transport=args.transport, robot=args.robot, controller_robot=args.controller_robot,
         gains=args.gains, out=args.out, points_per_segment=args.points_per_segment,
-        progress=not args.quiet, plots=not args.no_plots, hold=args.hold)
+        progress=not args.quiet, plots=not args.no_plots, hold=args.hold,
+        view_port=args.view_port if getattr(args, "view", False) else None,
+        view_host=getattr(args, "view_host", "127.0.0.1"))
 
 
 def _cmd_run(args) -> int:
@@ -77,6 +86,10 @@ def _cmd_run(args) -> int:
     print("  max torque N m  " + " ".join(f"{x:.2f}" for x in m["max_abs_torque_nm"]))
     print(f"  output: {result.out_dir}/ (metrics.json, report.md"
           f"{', bag/' if result.bag else ''}{', plots' if result.plots else ''})")
+    if args.view and result.bag is not None:
+        from arm_motion import view
+        return view.serve("replay", run_dir=str(result.out_dir), host=args.view_host,
+                          port=args.view_port)
     return 0
 
 
@@ -137,6 +150,19 @@ def _cmd_urdf(args) -> int:
     return 0
 
 
+def _cmd_view(args) -> int:
+    from arm_motion import view
+    if args.live and args.run_dir:
+        raise ValueError("view: give a RUN_DIR or --live, not both")
+    from arm_motion.bag import BagError
+    mode = "live" if args.live else "replay" if args.run_dir else "model"
+    try:
+        return view.serve(mode, run_dir=args.run_dir, robot_file=args.robot, host=args.host,
+                          port=args.port)
+    except BagError as error:  # a run directory without a readable bag: the user's mistake
+        raise ValueError(str(error)) from None
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="arm-motion", description=__doc__.splitlines()[0])
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -176,6 +202,23 @@ def parser() -> argparse.ArgumentParser:
                     help="joint angles (deg) the branch should be nearest (default zeros)")
     ik.add_argument("--robot", metavar="FILE")
     ik.set_defaults(func=_cmd_ik)
+
+    view = sub.add_parser(
+        "view", help="the arm in 3D in the browser: a recorded run, the live suite, or the model",
+        description="Serve a 3D view of the arm (viser) and print its URL; Ctrl-C stops it. "
+                    "RUN_DIR: replay a recorded run from its bag. --live: the running suite "
+                    "over DDS (ROS_DOMAIN_ID). Neither: the model alone, joint sliders and a "
+                    "draggable flange target solved by inverse kinematics.")
+    view.add_argument("run_dir", nargs="?", metavar="RUN_DIR",
+                      help="a run's output directory (or its bag/) to replay")
+    view.add_argument("--live", action="store_true", help="show the running suite over DDS")
+    view.add_argument("--robot", metavar="FILE",
+                      help="robot description YAML (default: the run's plant, or "
+                           "config/robot.yaml)")
+    view.add_argument("--host", default="127.0.0.1",
+                      help="address to serve on (default 127.0.0.1: this machine only)")
+    view.add_argument("--port", type=int, default=8080, metavar="N", help="port (default 8080)")
+    view.set_defaults(func=_cmd_view)
 
     urdf = sub.add_parser("urdf", help="print a URDF generated from the DH table")
     urdf.add_argument("--robot", metavar="FILE")

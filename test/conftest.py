@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "nodes"))
 # `make test-fast` (-m "not ros") does not.
 _ROS_FIXTURES = {"launch", "probe", "ros_context", "ros_domain", "domain_env"}
 _ROS_FOLDERS = {"nodes", "faults"}
-_SLOW_FILES = {"test_colcon.py"}
+_SLOW_FILES = {"test_colcon.py", "test_view.py"}  # a build; runs, viewers and chromium
 
 
 def pytest_collection_modifyitems(config, items):
