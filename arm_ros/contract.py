@@ -103,12 +103,14 @@ ROBOT_DESCRIPTION = Topic(
     "/robot_description", "std_msgs/msg/String", LATCHED, SIMULATOR, (RECORDER,),
     "the URDF of `arm-motion urdf` for the plant's description")
 
-# In the bag the recorder writes it itself, from each /joint_states sample it records (it is not
-# on the wire unless a simulator publishes it live; the recorder never subscribes to it).
+# In the bag the recorder writes it itself, from each /joint_states sample it records; on the
+# wire only the simulator's publish_tf puts it, where tf2_msgs is installed (the recorder never
+# subscribes to it).
 TF = Topic(
     "/tf", "tf2_msgs/msg/TFMessage", STREAM, RECORDER, (),
     "one transform per URDF joint (base_link .. tool0, the fixed flange included) for every "
-    "/joint_states sample, stamped with its sim time, as robot_state_publisher would publish")
+    "/joint_states sample, stamped with its sim time, as robot_state_publisher would publish; "
+    "live from the simulator where tf2_msgs is installed (publish_tf)")
 
 TOPICS: tuple[Topic, ...] = (JOINT_STATES, CLOCK_TOPIC, COMMANDS, TRAJECTORY, REFERENCE, ERROR,
                              OUTPUT, PLANNED_PATH, CARTESIAN_PATH, ROBOT_DESCRIPTION, TF)

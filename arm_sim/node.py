@@ -31,7 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from arm_model.paths import ConfigFileNotFound
-from arm_model.urdf import robot_urdf
+from arm_model.urdf import joint_transforms, robot_urdf
 from arm_ros import contract
 from arm_ros.node import (EXIT_FAILURE, POLL, ReasonLog, StartupError, SuiteNode, entry_point,
                           load_robot)
@@ -108,6 +108,31 @@ class Simulator(SuiteNode):
         # the arm for robot_state_publisher and RViz, as the URDF of the plant's description
         self.description_pub = self.publisher(contract.ROBOT_DESCRIPTION, String)
         self.description_pub.publish(String(data=robot_urdf(robot)))
+        self.tf = self._tf_publisher(robot) if self.values["publish_tf"] else None
+
+    def _tf_publisher(self, robot):
+        """(publisher, message builder) of live /tf, or None where tf2_msgs is missing."""
+        try:
+            from geometry_msgs.msg import TransformStamped
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.log.info("publish_tf: tf2_msgs is not installed (a ROS 2 install has it), so "
+                          "/tf is not published live; a run's recorder writes it into the bag")
+            return None
+        from scipy.spatial.transform import Rotation
+
+        def message(q, stamp):
+            msg = TFMessage()
+            for joint in joint_transforms(robot, q):
+                item = TransformStamped(child_frame_id=joint.child)
+                item.header.stamp, item.header.frame_id = stamp, joint.parent
+                x, y, z, w = Rotation.from_matrix(joint.transform[:3, :3]).as_quat()
+                t, r = item.transform.translation, item.transform.rotation
+                t.x, t.y, t.z = joint.transform[:3, 3].tolist()
+                r.x, r.y, r.z, r.w = float(x), float(y), float(z), float(w)
+                msg.transforms.append(item)
+            return msg
+        return self.publisher(contract.TF, TFMessage), message
 
     # -- messages -----------------------------------------------------------
     def _on_command(self, msg):
@@ -151,6 +176,8 @@ class Simulator(SuiteNode):
         if self.clock_pub.get_subscription_count():  # unread, it would reach no one
             self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = sec, nanosec
             self.clock_pub.publish(self.clock_msg)
+        if self.tf is not None and self.tf[0].get_subscription_count():
+            self.tf[0].publish(self.tf[1](self.plant.q, stamp))
 
     def _missing(self) -> list[str]:
         """Who the start still waits for: a controller (someone reads the states and

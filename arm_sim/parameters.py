@@ -43,6 +43,9 @@ SCHEMA = (
           low_open=True),
     Param("on_divergence", "str", "exit",
           "exit (code 1) | freeze (stay up, stop stepping)", choices=DIVERGENCE_POLICIES),
+    Param("publish_tf", "bool", True,
+          "publish /tf live (one transform per URDF joint, as robot_state_publisher) while "
+          "someone reads it; needs tf2_msgs (a ROS 2 install), else said once and off"),
     Param("stats_file", "str", "", "write the run's statistics here as JSON at exit ('' = no)"),
     Param("disturbance_type", "str", "none",
           "joint torque added to the command: none | step | sine | noise",

@@ -108,6 +108,9 @@ arm_simulator:
     divergence_velocity_factor: 10.0
     # exit (code 1) | freeze (stay up, stop stepping)
     on_divergence: exit
+    # publish /tf live (one transform per URDF joint, as robot_state_publisher) while someone
+    #   reads it; needs tf2_msgs (a ROS 2 install), else said once and off
+    publish_tf: true
     # write the run's statistics here as JSON at exit ('' = no)
     stats_file: ""
     # joint torque added to the command: none | step | sine | noise

@@ -316,3 +316,31 @@ def test_b8_fk_at_the_wrist_singularity_is_one_clear_line():
     notes = [line for line in result.stdout.splitlines() if line.startswith("note:")]
     assert len(notes) == 1 and "only the sum (or difference)" in notes[0]
     assert "UserWarning" not in result.stdout
+
+
+@pytest.mark.timeout(60)
+def test_live_tf_is_said_off_where_tf2_msgs_is_missing_and_equals_fkine_where_it_is(
+        launch, probe, robot):
+    try:
+        from tf2_msgs.msg import TFMessage
+    except ImportError:
+        TFMessage = None
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    transforms = probe.record(contract.TF.name, TFMessage) if TFMessage else []
+    simulator = launch("simulator", parameters={"initial_positions": [0.3, -0.4, 0.5, 0.2, 0.6,
+                                                                      -0.2]})
+    assert probe.spin_until(lambda: states and (TFMessage is None or transforms), START_TIMEOUT)
+    if TFMessage is None:
+        assert probe.spin_until(lambda: "publish_tf: tf2_msgs is not installed" in
+                                log_text(simulator), 5.0), simulator.log_tail()
+        assert log_text(simulator).count("publish_tf:") == 1
+    else:  # a ROS 2 install: base_link -> tool0 composed from the live /tf is fkine(q)
+        from arm_motion.tf import matrix
+        msg = transforms[-1]
+        pose = np.eye(4)
+        for item in msg.transforms:  # in URDF order, base_link first
+            t, r = item.transform.translation, item.transform.rotation
+            pose = pose @ matrix([t.x, t.y, t.z], [r.x, r.y, r.z, r.w])
+        np.testing.assert_allclose(pose, robot.fkine(np.array(states[0].position)), atol=1e-9)
+    simulator.signal(signal.SIGINT)
+    assert_clean_exit(simulator)
