@@ -19,15 +19,9 @@ NODE_NAME = "arm_viewer"
 
 
 def _transport(name: str) -> None:
-    """The suite's DDS transport settings for a node process, before rclpy.init: the
-    transport policy where arm_ros.node has it, else the Fast DDS profile of nodeutil."""
-    try:
-        from arm_ros.node import transport_policy
-    except ImportError:
-        from arm_ros.nodeutil import use_fastdds_profile
-        use_fastdds_profile()
-    else:
-        transport_policy(name)
+    """The suite's DDS transport settings for a node process, before rclpy.init."""
+    from arm_ros.node import transport_policy
+    transport_policy(name)
 
 
 class LiveFeed:

@@ -27,7 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from arm_model import Robot
 from arm_model.paths import ConfigFileNotFound, resolve_config_path
 from arm_ros.contract import Topic
-from arm_ros.nodeutil import use_fastdds_profile
+from arm_ros.transport import use_fastdds_profile
 from arm_ros.params import Param, ParameterError, Schema
 from arm_ros.qos import reader_qos, writer_qos
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import ipaddress
 import os
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -159,3 +160,15 @@ def choose_profile(environ=os.environ) -> Policy:
     path = config_file("fastdds.xml") if kind == "loopback" else write_profile(kind, addresses)
     environ[PROFILES_VARIABLES[0]] = environ[CHOSEN_VARIABLE] = str(path)
     return Policy(kind, addresses, str(path))
+
+
+def use_fastdds_profile(environ=os.environ, node_name: str | None = None) -> Policy:
+    """Point Fast DDS at the profile of the transport policy in force (loopback only unless
+    ARM_MOTION_DDS_INTERFACES says otherwise; a profiles file the user set, or another RMW,
+    is left alone) and return the policy. Call before rclpy.init. A bad
+    ARM_MOTION_DDS_INTERFACES is one line on stderr and exit code 2."""
+    try:
+        return choose_profile(environ)
+    except ValueError as error:
+        print(f"[{node_name or 'arm_motion'}] error: {error}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None

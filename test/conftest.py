@@ -77,7 +77,7 @@ def launch(tmp_path, ros_domain):
 def ros_context(ros_domain):
     """An rclpy context of the test process itself, on the test's domain."""
     rclpy = pytest.importorskip("rclpy")
-    from arm_ros.nodeutil import use_fastdds_profile
+    from arm_ros.transport import use_fastdds_profile
     use_fastdds_profile()  # the suite's own transport policy: loopback only by default
     context = rclpy.context.Context()
     rclpy.init(context=context, domain_id=ros_domain)

@@ -19,7 +19,7 @@ ROS_MODULES = ("rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "trajectory
 ROS_FILES = {"arm_sim/node.py", "arm_control/node.py", "arm_planner/node.py",
              "arm_motion/recorder.py"}
 ROS_FREE_PLUMBING = {"arm_ros/__init__.py", "arm_ros/contract.py", "arm_ros/params.py",
-                     "arm_ros/transport.py", "arm_ros/nodeutil.py"}
+                     "arm_ros/transport.py"}
 
 
 def _imports(path: Path) -> set[str]:

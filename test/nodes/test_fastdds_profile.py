@@ -1,11 +1,11 @@
-"""config/fastdds.xml and the rule that points Fast DDS at it (nodeutil.use_fastdds_profile,
+"""config/fastdds.xml and the rule that points Fast DDS at it (transport.use_fastdds_profile,
 over arm_ros.transport.choose_profile; the policies themselves: test/security)."""
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
 from arm_model import config_file
-from arm_ros.nodeutil import use_fastdds_profile
+from arm_ros.transport import use_fastdds_profile
 
 NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
