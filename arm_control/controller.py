@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arm_control.laws import (LAWS, GainError, computed_torque, pd_gravity, saturate,
-                              validate_gains)
+from arm_control.laws import (KP_PAPER, KV_PAPER, LAWS, GainError, computed_torque,
+                              pd_gravity, saturate, validate_gains)
 from arm_control.reference import JointTrajectory, TrajectoryError
 
 START_POLICIES = ("accept", "reject")
@@ -94,8 +94,8 @@ class Controller:
         self.n = robot.n
         self.joint_names = list(robot.joint_names)
         self.set_law(law)
-        self.set_gains(np.full(self.n, 900.0) if kp is None else kp,
-                       np.full(self.n, 60.0) if kv is None else kv)
+        self.set_gains(np.full(self.n, KP_PAPER) if kp is None else kp,
+                       np.full(self.n, KV_PAPER) if kv is None else kv)
         self.gravity = bool(gravity)
         self._wrench = wrench if wrench is None or callable(wrench) else (lambda t, w=np.asarray(
             wrench, dtype=float): w)

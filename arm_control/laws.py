@@ -10,6 +10,9 @@ import numpy as np
 
 LAWS = ("ctc", "pdg")
 MODES = ("lockstep", "realtime")
+# The paper's gains (sec. 5): Kp = w^2, Kv = 2 w with w = 30 rad/s, critically damped
+KP_PAPER = 900.0
+KV_PAPER = 60.0
 # Documented upper ranges of the gains (the parameter schema's): far above any useful value
 # at the rates the suite runs; within them, the sampled-stability check decides.
 KP_MAX = 1e6

@@ -1,6 +1,6 @@
 """``arm_controller``'s parameters: the schema the node declares, validates and documents."""
 from arm_control.controller import START_POLICIES
-from arm_control.laws import KP_MAX, KV_MAX, LAWS, MODES
+from arm_control.laws import KP_MAX, KP_PAPER, KV_MAX, KV_PAPER, LAWS, MODES
 from arm_ros.params import READERS, Param
 
 JOINTS = [f"joint{i}" for i in range(1, 7)]
@@ -11,11 +11,11 @@ SCHEMA = (
           "the controller's own robot YAML (give a wrong one on purpose); '' = config/robot.yaml"),
     Param("control_law", "str", "ctc", "ctc (eq. 42) | pdg (eq. 44)", choices=LAWS,
           runtime=True),
-    Param("kp", "float[]", [900.0] * 6,
+    Param("kp", "float[]", [KP_PAPER] * 6,
           "proportional gains: CTC Kp = w^2 (1/s^2), PD+G N m/rad; a change must keep the "
           "sampled loop stable", unit="1/s^2 | N m/rad", low=0.0, high=KP_MAX, per_joint=True,
           runtime=True, noun="a gain", plural="gains"),
-    Param("kv", "float[]", [60.0] * 6,
+    Param("kv", "float[]", [KV_PAPER] * 6,
           "derivative gains: CTC Kv = 2 w (1/s), PD+G N m s/rad; a change must keep the "
           "sampled loop stable", unit="1/s | N m s/rad", low=0.0, high=KV_MAX, per_joint=True,
           runtime=True, noun="a gain", plural="gains"),

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from arm_control.laws import LAWS
 from arm_model import Robot, config_file
 from arm_model.description import read_yaml
 from arm_model.paths import resolve_config_path
@@ -25,11 +26,13 @@ from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_env
                                   share_one_cpu)
 from arm_motion.schemas import SCHEMAS
 from arm_ros import contract
+from arm_planner.spline import SPLINE_TYPES
 from arm_ros.params import check_all, defaults
+from arm_sim.loop import MODES as SIM_MODES
 
-CONTROL_LAWS = ("ctc", "pdg")
-SPLINES = ("clamped", "natural")
-MODES = ("lockstep", "realtime")
+CONTROL_LAWS = LAWS
+SPLINES = SPLINE_TYPES
+MODES = SIM_MODES
 TRANSPORTS = ("dds", "inproc")
 HOLDS = ("zoh", "continuous")
 RECORDER = contract.RECORDER
