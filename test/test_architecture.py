@@ -130,8 +130,6 @@ def test_the_readme_parameter_tables_are_the_schemas():
 
 
 # Topic names and QoS profiles appear only in the contract (a change of name or depth is one line)
-_TOPIC = re.compile(r"/joint_states|/clock|/effort_controller/commands|/arm_controller/[a-z_/]+|"
-                    r"/arm_planner/[a-z_]+|/robot_description|/tf")
 
 
 def _code_strings_and_calls(path: Path):
@@ -151,16 +149,22 @@ def _code_strings_and_calls(path: Path):
 
 
 def test_topic_names_and_qos_are_written_only_in_the_contract():
+    from arm_ros import contract
+    names = {t.name for t in contract.TOPICS}
+    # the tests too, but this one and the intruder of test/security (a plain rclpy node on
+    # another host, which knows nothing of the suite's code)
+    tests = [p for p in sorted((ROOT / "test").rglob("*.py"))
+             if p.name not in ("test_architecture.py", "intruder.py")]
     sources = [p for package in PACKAGES for p in _files(package)] + sorted(
-        (ROOT / "bench").glob("*.py")) + [ROOT / "test" / "nodes" / "nodeprobe.py"]
+        (ROOT / "bench").glob("*.py")) + tests
     for path in sources:
         rel = path.relative_to(ROOT).as_posix()
         if rel == "arm_ros/contract.py":
             continue
         strings, calls = _code_strings_and_calls(path)
-        literal = [x for x in strings if _TOPIC.fullmatch(x)]
+        literal = [x for x in strings if x in names]
         assert not literal, f"{rel} writes topic names {literal}: use arm_ros.contract"
-        if rel != "arm_ros/qos.py":
+        if rel != "arm_ros/qos.py" and not rel.startswith("test/"):
             assert "QoSProfile" not in calls, f"{rel} builds a QoSProfile: use arm_ros.qos"
 
 

@@ -12,6 +12,7 @@ from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointSt
 
 from arm_control.reference import JointTrajectory as Reference
 from arm_motion.inproc import run_closed_loop
+from arm_ros import contract
 
 Q0 = np.array([0.1, -0.2, 0.3, 0.0, 0.4, -0.1])
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
@@ -36,17 +37,17 @@ def test_killed_controller_policy_then_restart_takes_over_without_spike(launch, 
     duration = 2.0
     times, positions, velocities = [0.0, 2.0], [Q0, TARGET], [np.zeros(6), np.zeros(6)]
     reference = Reference(NAMES, times, positions, velocities)
-    states = probe.record("/joint_states", JointState)
-    outputs = probe.record("/arm_controller/controller_state/output", JointState)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    outputs = probe.record(contract.OUTPUT.name, JointState)
     # an absolute time zero (1 ms) that the restarted controller follows on; stamped 0
     # ("now", as JTC) the trajectory would start again from the restart
     start_ms = 1
-    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+    probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED).publish(
         probe.trajectory(times, positions, velocities=velocities, stamp_ns=start_ms * MS))
     simulator = launch("simulator", parameters={
         "duration": duration, "initial_positions": Q0.tolist(), "command_timeout": 0.05,
         "on_command_timeout": policy, "wait_for_readers": ["probe"]})  # the controller and the probe
-    assert probe.spin_until(lambda: probe.node.count_publishers("/joint_states") > 0,
+    assert probe.spin_until(lambda: probe.node.count_publishers(contract.JOINT_STATES.name) > 0,
                             START_TIMEOUT), simulator.log_tail()
     first = launch("controller", name="controller_first", parameters={"wait_for_trajectory": True})
     assert probe.spin_until(lambda: any(stamp_ns(m) >= 400 * MS for m in states),
@@ -120,10 +121,10 @@ def test_killed_controller_policy_then_restart_takes_over_without_spike(launch, 
 
 @pytest.mark.timeout(90)
 def test_killed_simulator_stops_commands_and_a_restarted_one_is_picked_up(launch, probe):
-    states = probe.record("/joint_states", JointState)
-    commands = probe.record("/effort_controller/commands", Float64MultiArray)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    commands = probe.record(contract.COMMANDS.name, Float64MultiArray)
     controller = launch("controller", parameters={"state_timeout": 0.3})
-    assert probe.spin_until(lambda: probe.node.count_publishers("/effort_controller/commands") > 0,
+    assert probe.spin_until(lambda: probe.node.count_publishers(contract.COMMANDS.name) > 0,
                             START_TIMEOUT), controller.log_tail()
     first = launch("simulator", name="simulator_first",
                    parameters={"initial_positions": Q0.tolist(), "duration": 0.0,
@@ -162,8 +163,8 @@ def test_killed_simulator_stops_commands_and_a_restarted_one_is_picked_up(launch
 
 @pytest.mark.timeout(90)
 def test_controller_keeps_following_after_the_planner_dies(launch, probe, robot):
-    trajectories = probe.record("/arm_controller/joint_trajectory", JointTrajectory, LATCHED)
-    states = probe.record("/joint_states", JointState)
+    trajectories = probe.record(contract.TRAJECTORY.name, JointTrajectory, LATCHED)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
     planner = launch("planner", parameters={"scenario_file": "pick_place"})
     controller = launch("controller", parameters={"wait_for_trajectory": True})
     assert controller.wait_for_log("trajectory accepted", START_TIMEOUT), controller.log_tail()

@@ -17,6 +17,7 @@ from nodeprobe import (effort_limited_description, LATCHED, NAMES, START_TIMEOUT
                        JointTrajectory, assert_clean_exit, log_text, stamp_ns)
 
 from arm_model import Robot
+from arm_ros import contract
 
 EFFORT = [150.0, 150.0, 80.0, 20.0, 20.0, 10.0]  # N m, the fuzzed controller's limits
 KP, KV = 900.0, 60.0
@@ -56,15 +57,15 @@ class Controller:
 
     def __init__(self, launch, probe, path):
         self.probe = probe
-        self.commands = probe.record("/effort_controller/commands", Float64MultiArray)
-        self.outputs = probe.record("/arm_controller/controller_state/output", JointState)
-        self.states = probe.publisher("/joint_states", JointState)
-        self.trajectories = probe.publisher("/arm_controller/joint_trajectory", JointTrajectory,
+        self.commands = probe.record(contract.COMMANDS.name, Float64MultiArray)
+        self.outputs = probe.record(contract.OUTPUT.name, JointState)
+        self.states = probe.publisher(contract.JOINT_STATES.name, JointState)
+        self.trajectories = probe.publisher(contract.TRAJECTORY.name, JointTrajectory,
                                             LATCHED)
         self.proc = launch("controller", parameters={"robot_description_file": str(path),
                                                      "wait_for_trajectory": True})
         assert probe.spin_until(lambda: self.states.get_subscription_count() > 0
-                                and probe.node.count_publishers("/effort_controller/commands")
+                                and probe.node.count_publishers(contract.COMMANDS.name)
                                 > 0, START_TIMEOUT), self.proc.log_tail()
         self.trajectories.publish(probe.trajectory([0.0], [P]))
         assert probe.spin_until(lambda: "trajectory accepted" in log_text(self.proc), 10.0)
@@ -307,8 +308,8 @@ def _command_reason(values):
 @pytest.mark.timeout(120)
 def test_simulator_commands_fuzzed(launch, probe, robot, tmp_path):
     import json
-    states = probe.record("/joint_states", JointState)
-    commands = probe.publisher("/effort_controller/commands", Float64MultiArray)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    commands = probe.publisher(contract.COMMANDS.name, Float64MultiArray)
     stats = tmp_path / "stats.json"
     q0 = np.array([0.0, 0.3, -0.2, 0.0, 0.4, 0.0])
     simulator = launch("simulator", parameters={"initial_positions": q0.tolist(),
@@ -429,9 +430,9 @@ def _state_must_be_rejected(names, positions) -> bool:
 @pytest.mark.timeout(150)
 def test_planner_paths_and_states_fuzzed(launch, probe, robot):
     from nav_msgs.msg import Path
-    trajectories = probe.record("/arm_controller/joint_trajectory", JointTrajectory, LATCHED)
-    paths = probe.publisher("/arm_planner/cartesian_path", Path)
-    states = probe.publisher("/joint_states", JointState)
+    trajectories = probe.record(contract.TRAJECTORY.name, JointTrajectory, LATCHED)
+    paths = probe.publisher(contract.CARTESIAN_PATH.name, Path)
+    states = probe.publisher(contract.JOINT_STATES.name, JointState)
     planner = launch("planner", parameters={"scenario_file": "", "state_timeout": 1.0})
     assert planner.wait_for_log("waiting for paths", START_TIMEOUT), planner.log_tail()
     assert probe.spin_until(lambda: paths.get_subscription_count() > 0, START_TIMEOUT)

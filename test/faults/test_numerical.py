@@ -15,6 +15,7 @@ from nodeprobe import (effort_limited_description, LATCHED, NAMES, START_TIMEOUT
 from arm_control.reference import JointTrajectory as Reference
 from arm_model import IKError, config_file
 from arm_motion.inproc import run_closed_loop
+from arm_ros import contract
 
 
 def _cli(*args, env=None):
@@ -120,14 +121,14 @@ def test_huge_accelerations_saturate_at_the_effort_limits_and_are_reported(launc
     # 1 rad in 50 ms on every joint: CTC asks for far more torque than the limits allow
     q0 = np.zeros(6)
     target = np.full(6, 1.0)
-    states = probe.record("/joint_states", JointState)
-    outputs = probe.record("/arm_controller/controller_state/output", JointState)
-    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    outputs = probe.record(contract.OUTPUT.name, JointState)
+    probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED).publish(
         probe.trajectory([0.0, 0.05], [q0, target], velocities=[np.zeros(6), np.zeros(6)]))
     simulator = launch("simulator", parameters={"duration": 0.5, "initial_positions": q0.tolist(),
                                                 "robot_description_file": str(limited),
                                                 "wait_for_readers": ["probe"]})  # + the probe
-    assert probe.spin_until(lambda: probe.node.count_publishers("/joint_states") > 0,
+    assert probe.spin_until(lambda: probe.node.count_publishers(contract.JOINT_STATES.name) > 0,
                             START_TIMEOUT)
     controller = launch("controller", parameters={"wait_for_trajectory": True,
                                                   "robot_description_file": str(limited)})

@@ -13,6 +13,7 @@ import yaml
 from nodeprobe import START_TIMEOUT, JointState, stamp_ns
 
 from arm_motion.bag import BagError, read_bag, recover_bag
+from arm_ros import contract
 
 MS = 1_000_000
 
@@ -72,7 +73,7 @@ def _contiguous_from_zero(stamps):
 class Seen:
     """The probe's own record of a JointState topic: (wall time received, stamp ns)."""
 
-    def __init__(self, probe, topic="/joint_states"):
+    def __init__(self, probe, topic=contract.JOINT_STATES.name):
         from nodeprobe import RECORD
         self.items = []
         probe.node.create_subscription(
@@ -89,7 +90,7 @@ def _await_running(probe, run):
     controller's topics before that would count as one the nodes wait for (the recorder)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
-    clocks = probe.record("/clock", Clock, QoSProfile(depth=10,
+    clocks = probe.record(contract.CLOCK_TOPIC.name, Clock, QoSProfile(depth=10,
                                                       reliability=ReliabilityPolicy.BEST_EFFORT))
     assert probe.spin_until(lambda: clocks or run.poll() is not None, START_TIMEOUT + 30.0)
     assert run.poll() is None, run.stderr.read()
@@ -110,7 +111,7 @@ def test_signal_mid_run_ends_every_child_and_leaves_a_complete_bag(tmp_path, pro
         children = _named_children(run.pid, 4, START_TIMEOUT)
         _await_running(probe, run)
         seen = Seen(probe)
-        outputs = Seen(probe, "/arm_controller/controller_state/output")
+        outputs = Seen(probe, contract.OUTPUT.name)
         assert probe.spin_until(lambda: seen.latest() >= 1000 * MS, START_TIMEOUT + 30.0), \
             run.stderr.read() if run.poll() is not None else "no states"
         run.send_signal(sig)
@@ -126,16 +127,16 @@ def test_signal_mid_run_ends_every_child_and_leaves_a_complete_bag(tmp_path, pro
         assert not _alive(pid), f"{name} ({pid}) still runs"
     probe.spin_for(0.2)
     bag = read_bag(tmp_path / "run" / "bag")          # closed: readable without recovery
-    stamps = bag["/joint_states"].stamp_ns
+    stamps = bag[contract.JOINT_STATES.name].stamp_ns
     assert _contiguous_from_zero(stamps)
     assert stamps.max() < 6500 * MS                    # it was stopped before the end
     # everything the suite published before the signal is in the bag
     assert {s for _, s in seen.items} <= set(stamps.tolist())
-    answered = bag["/arm_controller/controller_state/output"].stamp_ns
+    answered = bag[contract.OUTPUT.name].stamp_ns
     assert _contiguous_from_zero(answered)
     assert {s for _, s in outputs.items} <= set(answered.tolist())
-    assert bag.counts["/effort_controller/commands"] == answered.size
-    assert bag.counts["/arm_controller/joint_trajectory"] == 1
+    assert bag.counts[contract.COMMANDS.name] == answered.size
+    assert bag.counts[contract.TRAJECTORY.name] == 1
 
 
 @pytest.mark.timeout(120)
@@ -163,7 +164,7 @@ def test_recorder_killed_mid_run_fails_the_run_and_the_flushed_data_is_recovered
         read_bag(bag_path)
     result = recover_bag(bag_path)
     assert result.recovered
-    stamps = read_bag(bag_path)["/joint_states"].stamp_ns
+    stamps = read_bag(bag_path)[contract.JOINT_STATES.name].stamp_ns
     assert _contiguous_from_zero(stamps)
     # the recorder flushes every flush_period = 0.5 s: what the suite published well before
     # the last flush (received by the probe > 1.5 s before the kill) is in the recovered bag
@@ -197,11 +198,11 @@ def test_two_suites_at_once_do_not_see_each_other(tmp_path):
         steps = int(round(duration * 1000)) + 1
         # exactly this run's steps (a lockstep state re-sent while unanswered counts once):
         # another run's states, commands or trajectory would show here
-        for topic in ("/joint_states", "/arm_controller/controller_state/output"):
+        for topic in (contract.JOINT_STATES.name, contract.OUTPUT.name):
             unique = np.unique(bag[topic].stamp_ns)
             np.testing.assert_array_equal(unique, np.arange(steps) * MS, err_msg=topic)
-        assert bag.counts["/effort_controller/commands"] == steps
-        assert bag.counts["/arm_controller/joint_trajectory"] == 1
-        assert bag.counts["/robot_description"] == 1
-        trajectory = bag["/arm_controller/joint_trajectory"][0]
+        assert bag.counts[contract.COMMANDS.name] == steps
+        assert bag.counts[contract.TRAJECTORY.name] == 1
+        assert bag.counts[contract.ROBOT_DESCRIPTION.name] == 1
+        trajectory = bag[contract.TRAJECTORY.name][0]
         np.testing.assert_allclose(trajectory.positions[-1], np.radians(target), atol=1e-9)

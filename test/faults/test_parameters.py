@@ -10,6 +10,7 @@ from nodeprobe import START_TIMEOUT, Float64MultiArray, JointState, assert_clean
 
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from arm_ros import contract
 
 KP = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]
 KV = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
@@ -64,8 +65,8 @@ def test_controller_runtime_changes_are_validated_and_a_rejection_keeps_the_old_
     controller = launch("controller", parameters={
         "control_law": "pdg", "kp": KP, "kv": KV, "gravity_compensation": False,
         "on_sampling_bound": "refuse", "rate_hz": 1000.0, "loop_mode": "lockstep"})
-    commands = probe.record("/effort_controller/commands", Float64MultiArray)
-    states = probe.publisher("/joint_states", JointState)
+    commands = probe.record(contract.COMMANDS.name, Float64MultiArray)
+    states = probe.publisher(contract.JOINT_STATES.name, JointState)
     service = Service(probe, "arm_controller")
     t = [0]
 

@@ -9,6 +9,7 @@ from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointSt
 
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
+from arm_ros import contract
 
 KP = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]
 KV = [10.0, 20.0, 30.0, 40.0, 50.0, 60.0]
@@ -33,9 +34,9 @@ class Answers:
 
     def __init__(self, probe):
         self.probe = probe
-        self.commands = probe.record("/effort_controller/commands", Float64MultiArray)
-        self.errors = probe.record("/arm_controller/controller_state/error", JointState)
-        self.states = probe.publisher("/joint_states", JointState)
+        self.commands = probe.record(contract.COMMANDS.name, Float64MultiArray)
+        self.errors = probe.record(contract.ERROR.name, JointState)
+        self.states = probe.publisher(contract.JOINT_STATES.name, JointState)
         self.t_ns = 0
 
     def send(self, q, qd, names=NAMES, t_ns=None):
@@ -57,7 +58,7 @@ class Answers:
 
 def _wait_ready(probe, answers, proc):
     ok = probe.spin_until(lambda: answers.states.get_subscription_count() > 0
-                          and probe.node.count_publishers("/effort_controller/commands") > 0,
+                          and probe.node.count_publishers(contract.COMMANDS.name) > 0,
                           START_TIMEOUT)
     assert ok, proc.log_tail()
 
@@ -129,7 +130,7 @@ def test_trajectories_are_validated(launch, probe):
                                                   "start_tolerance": 0.05})
     answers = Answers(probe)
     _wait_ready(probe, answers, controller)
-    trajectories = probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED)
+    trajectories = probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED)
     zero = np.zeros(6)
     # no trajectory yet: wait_for_trajectory keeps the controller silent
     assert answers.silent(zero, zero)

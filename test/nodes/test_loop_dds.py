@@ -13,6 +13,7 @@ from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, JointState, JointTrajector
 
 from arm_control.reference import JointTrajectory as Reference
 from arm_motion.inproc import run_closed_loop
+from arm_ros import contract
 
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
 Q0 = [0.1, -0.2, 0.3, 0.0, 0.2, -0.1]
@@ -35,7 +36,7 @@ def _start_loop(launch, probe, sim_parameters, ctl_parameters, params_file=None)
     """Simulator first; the controller once the probe sees the simulator, so the probe is
     matched before the first state (lockstep starts when a controller is matched)."""
     simulator = launch("simulator", parameters=sim_parameters, params_file=params_file)
-    assert probe.spin_until(lambda: probe.node.count_publishers("/joint_states") > 0,
+    assert probe.spin_until(lambda: probe.node.count_publishers(contract.JOINT_STATES.name) > 0,
                             START_TIMEOUT), simulator.log_tail()
     probe.spin_for(0.3)  # discovery is two-way: let the simulator see the probe too
     controller = launch("controller", parameters=ctl_parameters, params_file=params_file)
@@ -49,11 +50,11 @@ def _by_step(messages, rate_hz=1000.0):
 def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_path):
     duration = 2.5
     times, positions = [0.0], [TARGET]
-    states = probe.record("/joint_states", JointState)
-    outputs = probe.record("/arm_controller/controller_state/output", JointState)
-    references = probe.record("/arm_controller/controller_state/reference", JointState)
-    errors = probe.record("/arm_controller/controller_state/error", JointState)
-    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    outputs = probe.record(contract.OUTPUT.name, JointState)
+    references = probe.record(contract.REFERENCE.name, JointState)
+    errors = probe.record(contract.ERROR.name, JointState)
+    probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED).publish(
         probe.trajectory(times, positions))
     stats = tmp_path / "stats.json"
     simulator, controller = _start_loop(
@@ -110,8 +111,8 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
     duration = 3.0
     times, positions = [0.0, 3.0], [Q0, TARGET]
     velocities = [np.zeros(6), np.zeros(6)]
-    states = probe.record("/joint_states", JointState)
-    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED).publish(
         probe.trajectory(times, positions, velocities=velocities, stamp_ns=1_000_000))
     simulator = launch("simulator", parameters={"duration": duration, "initial_positions": Q0,
                                                 "command_timeout": 20.0})
@@ -141,7 +142,7 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
 
 
 def test_realtime_loop_holds_the_arm_and_reports_latency(launch, probe, tmp_path):
-    states = probe.record("/joint_states", JointState)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
     stats = tmp_path / "stats.json"
     simulator, controller = _start_loop(
         launch, probe, {"mode": "realtime", "duration": 2.0, "initial_positions": Q0,
@@ -169,8 +170,8 @@ def test_gains_file_disturbance_and_wrench_over_dds_equal_inprocess(launch, prob
     duration = 1.0
     magnitude = [0.5, 0.5, 0.3, 0.05, 0.05, 0.02]
     wrench = [0.0, 0.0, 15.0, 0.2, 0.0, 0.0]
-    states = probe.record("/joint_states", JointState)
-    probe.publisher("/arm_controller/joint_trajectory", JointTrajectory, LATCHED).publish(
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED).publish(
         probe.trajectory([0.0], [TARGET]))
     gains = config_file("gains.yaml")
     simulator, controller = _start_loop(

@@ -9,14 +9,15 @@ from nodeprobe import (START_TIMEOUT, Float64MultiArray, JointState, assert_clea
                        log_text, stamp_ns)
 from rosgraph_msgs.msg import Clock
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from arm_ros import contract
 
-COMMANDS = "/effort_controller/commands"
+COMMANDS = contract.COMMANDS.name
 
 
 def test_bad_commands_are_rejected_and_states_stay_finite(launch, probe, tmp_path, robot):
     # realtime at 200 Hz with the probe as a (bad, then good) controller
-    states = probe.record("/joint_states", JointState)
-    clocks = probe.record("/clock", Clock, QoSProfile(depth=1000,
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    clocks = probe.record(contract.CLOCK_TOPIC.name, Clock, QoSProfile(depth=1000,
                                                       reliability=ReliabilityPolicy.BEST_EFFORT))
     commands = probe.publisher(COMMANDS, Float64MultiArray)
     stats = tmp_path / "stats.json"
@@ -61,7 +62,7 @@ def test_bad_commands_are_rejected_and_states_stay_finite(launch, probe, tmp_pat
 
 def test_lockstep_timeout_policy(launch, probe):
     # nobody answers: the simulator logs once and applies the policy, or stops if told to
-    probe.record("/joint_states", JointState)
+    probe.record(contract.JOINT_STATES.name, JointState)
     common = {"rate_hz": 100.0, "duration": 0.3, "startup_timeout": 0.5, "command_timeout": 0.02}
     goes_on = launch("simulator", name="goes_on", parameters={**common,
                                                               "on_command_timeout": "zero"})
@@ -80,10 +81,10 @@ def test_lockstep_timeout_policy(launch, probe):
 
 def test_divergence_stops_the_plant_naming_joint_and_time(launch, probe):
     # the probe answers every state with a torque no joint can take
-    probe.record("/joint_states", JointState)
+    probe.record(contract.JOINT_STATES.name, JointState)
     commands = probe.publisher(COMMANDS, Float64MultiArray)
     huge = probe.command([0.0, 0.0, 0.0, 0.0, 0.0, 1.0e4])
-    probe.node.create_subscription(JointState, "/joint_states",
+    probe.node.create_subscription(JointState, contract.JOINT_STATES.name,
                                    lambda _msg: commands.publish(huge),
                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     exits = launch("simulator", name="exits", parameters={"rate_hz": 100.0, "duration": 1.0})
@@ -111,7 +112,7 @@ def test_sigint_ends_a_waiting_simulator_cleanly(launch, probe):
 
 def test_realtime_stale_command_policy(launch, probe, tmp_path):
     # one command, then silence: after command_timeout the realtime loop applies "zero"
-    states = probe.record("/joint_states", JointState)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
     commands = probe.publisher(COMMANDS, Float64MultiArray)
     stats = tmp_path / "stats.json"
     simulator = launch("simulator", parameters={"mode": "realtime", "rate_hz": 200.0,
@@ -137,7 +138,7 @@ def test_start_waits_for_the_named_reader_not_for_any_reader(launch, probe, ros_
     # simulator must still wait for the node it was told to wait for, then miss nothing.
     import rclpy
     from nodeprobe import RECORD
-    states = probe.record("/joint_states", JointState)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
     commands = probe.publisher(COMMANDS, Float64MultiArray)
     simulator = launch("simulator", parameters={"mode": "realtime", "rate_hz": 200.0,
                                                 "duration": 0.5,
@@ -148,7 +149,7 @@ def test_start_waits_for_the_named_reader_not_for_any_reader(launch, probe, ros_
     assert states and {stamp_ns(m) for m in states} == {0}, "stepped before late_recorder read"
     recorder = rclpy.create_node("late_recorder", context=ros_context)
     recorded = []
-    recorder.create_subscription(JointState, "/joint_states", recorded.append, RECORD)
+    recorder.create_subscription(JointState, contract.JOINT_STATES.name, recorded.append, RECORD)
     probe.executor.add_node(recorder)
     try:
         assert probe.spin_until(lambda: len(states) > 0, START_TIMEOUT), simulator.log_tail()

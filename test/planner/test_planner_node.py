@@ -21,9 +21,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from nodeprobe import LATCHED  # noqa: E402
+from arm_ros import contract
 
-TRAJECTORY = "/arm_controller/joint_trajectory"
-PLANNED_PATH = "/arm_planner/planned_path"
+TRAJECTORY = contract.TRAJECTORY.name
+PLANNED_PATH = contract.PLANNED_PATH.name
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 START_TIMEOUT = 30.0  # s: rclpy and numpy import, robot and scenario load on a busy machine
 MESSAGE_TIMEOUT = 10.0
@@ -108,7 +109,7 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
     paths = probe.record(PLANNED_PATH, Path, LATCHED)
     assert probe.spin_until(lambda: trajectories, MESSAGE_TIMEOUT), planner.log_tail()
     assert len(trajectories[0].points) == 1  # the step: one point held from t = 0
-    path_pub = probe.node.create_publisher(Path, "/arm_planner/cartesian_path", RELIABLE)
+    path_pub = probe.node.create_publisher(Path, contract.CARTESIAN_PATH.name, RELIABLE)
     assert probe.spin_until(lambda: path_pub.get_subscription_count() > 0, MESSAGE_TIMEOUT)
 
     def rejected(reason):
@@ -121,7 +122,7 @@ def test_bad_paths_rejected_then_a_good_one_replanned_from_the_joint_state(launc
 
     # from now on the probe plays the simulator: /joint_states at 100 Hz, names in another order
     q_now = np.radians([10, -20, 40, 0, -30, 5])
-    state_pub = probe.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    state_pub = probe.node.create_publisher(JointState, contract.JOINT_STATES.name, RELIABLE)
     state = [joint_state(reversed(robot.joint_names), q_now[::-1], 3.5)]
     probe.node.create_timer(0.01, lambda: state_pub.publish(state[0]))
     bad = [

@@ -11,6 +11,7 @@ import numpy as np
 
 from conftest import intruder_report
 from nodeprobe import START_TIMEOUT, Float64MultiArray, JointState, log_text
+from arm_ros import contract
 
 TORQUE = [0.25, -0.5, 0.75, -1.0, 1.25, -1.5]   # N m, a command nobody else sends
 SIMULATOR = {"mode": "realtime", "rate_hz": 100.0, "duration": 120.0,
@@ -24,8 +25,8 @@ def applied(states) -> bool:
 def start_simulator(launch, probe):
     """The simulator as shipped, with the probe as its controller that never commands (the
     simulator starts once someone reads its states and publishes commands)."""
-    states = probe.record("/joint_states", JointState)
-    probe.publisher("/effort_controller/commands", Float64MultiArray)
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    probe.publisher(contract.COMMANDS.name, Float64MultiArray)
     simulator = launch("simulator", parameters=SIMULATOR)
     assert probe.spin_until(lambda: len(states) > 5, START_TIMEOUT), simulator.log_tail()
     return simulator, states

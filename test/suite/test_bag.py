@@ -11,10 +11,11 @@ from rosbags.typesys import Stores, get_typestore
 
 from arm_motion.bag import (SUITE_TOPICS, BagError, BagWriter, join_tracking, read_bag,
                             recover_bag)
+from arm_ros import contract
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 STRING = TYPESTORE.types["std_msgs/msg/String"]
-TOPIC = "/robot_description"
+TOPIC = contract.ROBOT_DESCRIPTION.name
 
 
 def _string(k):
@@ -97,11 +98,11 @@ def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
         from rosbags.typesys import Stores, get_typestore
         from arm_motion.bag import SUITE_TOPICS, BagWriter
         ts = get_typestore(Stores.ROS2_JAZZY)
-        w = BagWriter({str(bag)!r}, {{"/clock": SUITE_TOPICS["/clock"]}})
+        w = BagWriter({str(bag)!r}, {{contract.CLOCK_TOPIC.name: SUITE_TOPICS[contract.CLOCK_TOPIC.name]}})
         clock = ts.types["rosgraph_msgs/msg/Clock"]
         time = ts.types["builtin_interfaces/msg/Time"]
         for k in range(30):
-            w.write("/clock", k, ts.serialize_cdr(clock(clock=time(sec=k, nanosec=0)),
+            w.write(contract.CLOCK_TOPIC.name, k, ts.serialize_cdr(clock(clock=time(sec=k, nanosec=0)),
                                                   "rosgraph_msgs/msg/Clock"))
             if k == 19:
                 w.flush()
@@ -111,7 +112,7 @@ def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     recover_bag(bag, keep_original=False)
     assert sorted(p.name for p in bag.iterdir()) == ["bag.mcap", "metadata.yaml"]
-    np.testing.assert_array_equal(read_bag(bag)["/clock"].clock, np.arange(20.0))
+    np.testing.assert_array_equal(read_bag(bag)[contract.CLOCK_TOPIC.name].clock, np.arange(20.0))
 
 
 def test_read_errors_name_the_bag_and_topic(tmp_path):
@@ -122,9 +123,9 @@ def test_read_errors_name_the_bag_and_topic(tmp_path):
     writer.close()
     with pytest.raises(BagError, match=r"bag: no topic /joint_states in the bag \(topics: "
                                        r"/robot_description\)"):
-        read_bag(tmp_path / "bag")["/joint_states"]
+        read_bag(tmp_path / "bag")[contract.JOINT_STATES.name]
     with pytest.raises(BagError, match="topic /clock is not in the bag"):
-        read_bag(tmp_path / "bag", topics=["/clock"])
+        read_bag(tmp_path / "bag", topics=[contract.CLOCK_TOPIC.name])
     with pytest.raises(BagError, match="exists already"):
         BagWriter(tmp_path / "bag", {TOPIC: SUITE_TOPICS[TOPIC]})
     with pytest.raises(BagError, match="unknown message type 'std_msgs/msg/Nope'"):
@@ -151,18 +152,18 @@ def test_joint_state_fields_and_join_by_stamp(tmp_path):
             effort=np.array(effort, float))
         return TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState")
 
-    ref = "/arm_controller/controller_state/reference"
-    writer = BagWriter(tmp_path / "bag", {"/joint_states": SUITE_TOPICS["/joint_states"],
+    ref = contract.REFERENCE.name
+    writer = BagWriter(tmp_path / "bag", {contract.JOINT_STATES.name: SUITE_TOPICS[contract.JOINT_STATES.name],
                                           ref: SUITE_TOPICS[ref]})
     # stamp 2 s + 1 ns is sent twice on the state topic: the last one counts in the join
     for stamp, q in ((1, [1.0, 2.0]), (2_000_000_001, [3.0, 4.0]), (2_000_000_001, [5.0, 6.0]),
                      (3_000_000_000, [7.0, 8.0])):
-        writer.write("/joint_states", stamp, joint_state(stamp, ["a", "b"], q, [0.5, -0.5]))
+        writer.write(contract.JOINT_STATES.name, stamp, joint_state(stamp, ["a", "b"], q, [0.5, -0.5]))
     for stamp in (2_000_000_001, 3_000_000_000, 4_000_000_000):
         writer.write(ref, stamp, joint_state(stamp, ["b", "a"], [stamp * 1e-9, -1.0]))
     writer.close()
     bag = read_bag(tmp_path / "bag")
-    states = bag["/joint_states"]
+    states = bag[contract.JOINT_STATES.name]
     np.testing.assert_array_equal(states.stamp_ns, [1, 2_000_000_001, 2_000_000_001,
                                                     3_000_000_000])
     assert np.isnan(states.velocity).all() and states.velocity.shape == (4, 2)
@@ -184,9 +185,9 @@ def test_inconsistent_joint_names_are_reported(tmp_path):
             effort=np.zeros(0))
         return TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState")
 
-    writer = BagWriter(tmp_path / "bag", {"/joint_states": SUITE_TOPICS["/joint_states"]})
-    writer.write("/joint_states", 0, joint_state(["a", "b"]))
-    writer.write("/joint_states", 1, joint_state(["a", "c"]))
+    writer = BagWriter(tmp_path / "bag", {contract.JOINT_STATES.name: SUITE_TOPICS[contract.JOINT_STATES.name]})
+    writer.write(contract.JOINT_STATES.name, 0, joint_state(["a", "b"]))
+    writer.write(contract.JOINT_STATES.name, 1, joint_state(["a", "c"]))
     writer.close()
     with pytest.raises(BagError, match=r"/joint_states: message 1: joint names \['a', 'c'\]"):
         read_bag(tmp_path / "bag")

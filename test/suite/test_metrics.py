@@ -7,6 +7,7 @@ import pytest
 
 from arm_motion.bag import BagError, BagWriter, SUITE_TOPICS
 from arm_motion.metrics import compute_metrics, metrics_from_bag, rotation_angle
+from arm_ros import contract
 
 
 def test_joint_metrics_by_hand():
@@ -103,7 +104,7 @@ def test_metrics_from_bag_join_state_and_reference_by_stamp(robot, rng, tmp_path
     from rosbags.typesys import Stores, get_typestore
     typestore = get_typestore(Stores.ROS2_JAZZY)
     names = robot.joint_names
-    state_topic, ref_topic = "/joint_states", "/arm_controller/controller_state/reference"
+    state_topic, ref_topic = contract.JOINT_STATES.name, contract.REFERENCE.name
     writer = BagWriter(tmp_path / "bag", {t: SUITE_TOPICS[t] for t in (state_topic, ref_topic)})
     # States at 1 ms for 0..19 ms; references from 5 ms on, every ms; the reference comes with a
     # different joint order (reversed), which the join must undo.
@@ -126,7 +127,7 @@ def test_metrics_from_bag_join_state_and_reference_by_stamp(robot, rng, tmp_path
 
 
 def test_metrics_from_bag_names_what_is_missing(tmp_path):
-    writer = BagWriter(tmp_path / "bag", {"/joint_states": SUITE_TOPICS["/joint_states"]})
+    writer = BagWriter(tmp_path / "bag", {contract.JOINT_STATES.name: SUITE_TOPICS[contract.JOINT_STATES.name]})
     writer.close()
-    with pytest.raises(BagError, match="/arm_controller/controller_state/reference"):
+    with pytest.raises(BagError, match=contract.REFERENCE.name):
         metrics_from_bag(tmp_path / "bag")

@@ -10,6 +10,7 @@ import yaml
 from arm_motion import orchestrator
 from arm_motion.bag import read_bag
 from arm_motion.metrics import metrics_from_bag
+from arm_ros import contract
 
 STEP_DEG = [30, -45, 60, 20, 45, -30]
 
@@ -39,18 +40,18 @@ def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, do
     bag = read_bag(dds.bag)
     steps = 301  # states 0..300 of 0.3 s at 1 kHz
     # every state once (a lockstep re-send of an unanswered state repeats it exactly)
-    states = bag["/joint_states"]
+    states = bag[contract.JOINT_STATES.name]
     stamps, first = np.unique(states.stamp_ns, return_index=True)
     np.testing.assert_array_equal(stamps, np.arange(steps) * 1_000_000)
     for k in range(len(states)):
         original = first[np.searchsorted(stamps, states.stamp_ns[k])]
         np.testing.assert_array_equal(states.position[k], states.position[original])
-    for topic in ("/arm_controller/controller_state/reference",
-                  "/arm_controller/controller_state/error", "/arm_controller/controller_state/output",
-                  "/effort_controller/commands"):
+    for topic in (contract.REFERENCE.name,
+                  contract.ERROR.name, contract.OUTPUT.name,
+                  contract.COMMANDS.name):
         assert bag.counts[topic] == steps, topic  # the controller answers each stamp once
-    assert bag.counts["/arm_controller/joint_trajectory"] == 1
-    assert bag.counts["/robot_description"] == 1
+    assert bag.counts[contract.TRAJECTORY.name] == 1
+    assert bag.counts[contract.ROBOT_DESCRIPTION.name] == 1
     assert json.loads((dds.out_dir / "metrics.json").read_text())["rms_error_deg"] == \
         dds.metrics["rms_error_deg"]
     from_bag = metrics_from_bag(dds.bag, orchestrator.Robot.default())

@@ -9,6 +9,7 @@ from arm_motion.bag import SUITE_TOPICS, BagWriter, Tracking
 from arm_motion.plots import (PLOT_FILES, end_effector_figure, euler_rpy, euler_zyz,
                               frame_indices, joint_tracking_figure, orientation_angles,
                               plots_from_bag, reference_figure, save, tracking_error_figure)
+from arm_ros import contract
 
 
 def _rz(a):
@@ -104,8 +105,8 @@ def test_every_plot_of_a_run_from_a_bag(robot, tmp_path):
     typestore = get_typestore(Stores.ROS2_JAZZY)
     types = typestore.types
     tr = _tracking(robot, samples=101)
-    topics = ("/joint_states", "/arm_controller/controller_state/reference",
-              "/arm_planner/planned_path")
+    topics = (contract.JOINT_STATES.name, contract.REFERENCE.name,
+              contract.PLANNED_PATH.name)
     writer = BagWriter(tmp_path / "bag", {t: SUITE_TOPICS[t] for t in topics})
 
     def header(t):
@@ -130,10 +131,10 @@ def test_every_plot_of_a_run_from_a_bag(robot, tmp_path):
             header=header(0.0), pose=pose(position=point(x=p[0], y=p[1], z=p[2]),
                                           orientation=quat(x=0.0, y=0.0, z=0.0, w=1.0)))
         for p in planned])
-    writer.write("/arm_planner/planned_path", 0,
+    writer.write(contract.PLANNED_PATH.name, 0,
                  typestore.serialize_cdr(path, "nav_msgs/msg/Path"))
     for k in range(len(tr.t)):
-        writer.write("/joint_states", k, state(k, tr.q[k], tr.qd[k], tr.tau[k]))
+        writer.write(contract.JOINT_STATES.name, k, state(k, tr.q[k], tr.qd[k], tr.tau[k]))
         writer.write(topics[1], k, state(k, tr.q_d[k], tr.qd_d[k], tr.qdd_d[k]))
     writer.close()
 

@@ -16,10 +16,11 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
+from arm_ros import contract
 
 NAMES = [f"joint{i}" for i in range(1, 7)]
-LATCHED_TOPICS = ("/arm_controller/joint_trajectory", "/arm_planner/planned_path",
-                  "/robot_description")
+LATCHED_TOPICS = (contract.TRAJECTORY.name, contract.PLANNED_PATH.name,
+                  contract.ROBOT_DESCRIPTION.name)
 
 
 def _stamp(msg_stamp, t):
@@ -71,15 +72,15 @@ def _messages():
         clocks.append(clock)
     commands = [Float64MultiArray(data=[0.25 * k + j for j in range(6)]) for k in range(30)]
     return {
-        "/joint_states": [_joint_state(k, 1.0) for k in range(50)],
-        "/clock": clocks,
-        "/effort_controller/commands": commands,
-        "/arm_controller/joint_trajectory": [trajectory],
-        "/arm_controller/controller_state/reference": [_joint_state(k, 2.0) for k in range(20)],
-        "/arm_controller/controller_state/error": [_joint_state(k, 3.0) for k in range(20)],
-        "/arm_controller/controller_state/output": [_joint_state(k, 4.0) for k in range(20)],
-        "/arm_planner/planned_path": [path],
-        "/robot_description": [String(data="<robot name='paper_arm'/>")],
+        contract.JOINT_STATES.name: [_joint_state(k, 1.0) for k in range(50)],
+        contract.CLOCK_TOPIC.name: clocks,
+        contract.COMMANDS.name: commands,
+        contract.TRAJECTORY.name: [trajectory],
+        contract.REFERENCE.name: [_joint_state(k, 2.0) for k in range(20)],
+        contract.ERROR.name: [_joint_state(k, 3.0) for k in range(20)],
+        contract.OUTPUT.name: [_joint_state(k, 4.0) for k in range(20)],
+        contract.PLANNED_PATH.name: [path],
+        contract.ROBOT_DESCRIPTION.name: [String(data="<robot name='paper_arm'/>")],
     }
 
 
@@ -114,7 +115,7 @@ def _publish_volatile(publishers, messages, slice_=slice(None)):
         for msg in msgs[slice_]:
             publishers[topic].publish(msg)
             # Best-effort /clock: space the messages so a burst cannot overrun a queue.
-            time.sleep(0.002 if topic == "/clock" else 0.0)
+            time.sleep(0.002 if topic == contract.CLOCK_TOPIC.name else 0.0)
 
 
 def _recorded(bag_path, messages):
@@ -155,39 +156,39 @@ def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
     assert recorder.wait(10.0) == 0, recorder.log_tail()
     log = recorder.log_tail(50)
     assert "Traceback" not in log
-    n_states = len(messages["/joint_states"])
+    n_states = len(messages[contract.JOINT_STATES.name])
     total = sum(len(msgs) for msgs in messages.values()) + n_states  # and one /tf per state
     assert "closed" in log and f"{total} messages" in log, log
 
     recorded = _recorded(bag_path, messages)
-    assert set(recorded) == set(SUITE_TOPICS) - {"/tf"}
+    assert set(recorded) == set(SUITE_TOPICS) - {contract.TF.name}
     for topic, msgs in messages.items():
         assert recorded[topic] == msgs, topic
 
     bag = read_bag(bag_path)
     assert bag.counts == {**{topic: len(msgs) for topic, msgs in messages.items()},
-                          "/tf": n_states}
+                          contract.TF.name: n_states}
     assert bag.types == {topic: spec[0] for topic, spec in SUITE_TOPICS.items()}
-    states = bag["/joint_states"]
+    states = bag[contract.JOINT_STATES.name]
     assert states.names == NAMES
     np.testing.assert_array_equal(states.stamp_ns, np.arange(50) * 1_000_000)
     np.testing.assert_array_equal(states.position,
-                                  [m.position for m in messages["/joint_states"]])
-    np.testing.assert_array_equal(bag["/arm_controller/controller_state/output"].effort,
+                                  [m.position for m in messages[contract.JOINT_STATES.name]])
+    np.testing.assert_array_equal(bag[contract.OUTPUT.name].effort,
                                   [m.effort for m in
-                                   messages["/arm_controller/controller_state/output"]])
-    np.testing.assert_array_equal(bag["/effort_controller/commands"].data,
-                                  [m.data for m in messages["/effort_controller/commands"]])
-    np.testing.assert_array_equal(bag["/clock"].clock_ns, np.arange(20) * 1_000_000)
-    (trajectory,) = bag["/arm_controller/joint_trajectory"]
+                                   messages[contract.OUTPUT.name]])
+    np.testing.assert_array_equal(bag[contract.COMMANDS.name].data,
+                                  [m.data for m in messages[contract.COMMANDS.name]])
+    np.testing.assert_array_equal(bag[contract.CLOCK_TOPIC.name].clock_ns, np.arange(20) * 1_000_000)
+    (trajectory,) = bag[contract.TRAJECTORY.name]
     assert trajectory.stamp == 2.5 and trajectory.joint_names == NAMES
     np.testing.assert_allclose(trajectory.time_from_start, np.arange(4) + 0.25, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(trajectory.positions[2], [0.2 + j for j in range(6)])
     np.testing.assert_array_equal(trajectory.accelerations[:, 0], [0.0, -0.02, -0.04, -0.06])
-    (path,) = bag["/arm_planner/planned_path"]
+    (path,) = bag[contract.PLANNED_PATH.name]
     assert path.frame_id == "base_link"
     np.testing.assert_array_equal(path.position[:, 1], [0.0, 0.1, 0.2, 0.30000000000000004, 0.4])
-    assert bag["/robot_description"] == ["<robot name='paper_arm'/>"]
+    assert bag[contract.ROBOT_DESCRIPTION.name] == ["<robot name='paper_arm'/>"]
     # Bag timestamps are the recorder's receive times: non-decreasing on each topic.
     assert np.all(np.diff(states.receive_time) >= 0.0)
     # /tf: one message per state, its stamp, base_link -> tool0 = fkine of its positions
@@ -196,7 +197,7 @@ def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
     robot = Robot.default()
     tf = read_tf(bag_path)
     assert [sample.stamp_ns for sample in tf] == list(states.stamp_ns)
-    for sample, msg in zip(tf, messages["/joint_states"]):
+    for sample, msg in zip(tf, messages[contract.JOINT_STATES.name]):
         np.testing.assert_allclose(sample.compose("base_link", "tool0"), robot.fkine(msg.position),
                                    rtol=0, atol=1e-9)
     node.destroy_node()
@@ -237,7 +238,7 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
     bag_path = tmp_path / "bag"
     # quoted YAML: a ':' inside a flow list would not parse unquoted
     recorder = launch("recorder", parameters={
-        "output": str(bag_path), "topics": '["/joint_states", "/extra:std_msgs/msg/String"]'})
+        "output": str(bag_path), "topics": '[contract.JOINT_STATES.name, "/extra:std_msgs/msg/String"]'})
     assert recorder.wait_for_log("recording 2 topics", 20.0), recorder.log_tail()
     _wait_matched({"/extra": publisher})
     sent = [String(data=f"m{k}") for k in range(3)]
@@ -248,7 +249,7 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
     assert recorder.wait(10.0) == 0, recorder.log_tail()
     assert "Traceback" not in recorder.log_tail(50)
     bag = read_bag(bag_path)
-    assert bag.counts == {"/joint_states": 0, "/extra": 3}
+    assert bag.counts == {contract.JOINT_STATES.name: 0, "/extra": 3}
     assert bag["/extra"] == ["m0", "m1", "m2"]
     node.destroy_node()
 
@@ -257,11 +258,11 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
 def test_states_of_another_robot_get_no_tf_and_one_warning(launch, ros_context, tmp_path):
     from sensor_msgs.msg import JointState
     node = rclpy.create_node("probe", context=ros_context)
-    publisher = node.create_publisher(JointState, "/joint_states", QoSProfile(depth=100))
+    publisher = node.create_publisher(JointState, contract.JOINT_STATES.name, QoSProfile(depth=100))
     bag_path = tmp_path / "bag"
     recorder = launch("recorder", parameters={"output": str(bag_path)})
     assert recorder.wait_for_log("recording 10 topics", 20.0), recorder.log_tail()
-    _wait_matched({"/joint_states": publisher})
+    _wait_matched({contract.JOINT_STATES.name: publisher})
     for k in range(3):
         publisher.publish(JointState(name=list("abcdef"), position=[0.1 * k] * 6))
     time.sleep(0.5)
@@ -270,7 +271,7 @@ def test_states_of_another_robot_get_no_tf_and_one_warning(launch, ros_context, 
     log = recorder.log_tail(50)
     assert log.count("are not the robot's") == 1, log
     bag = read_bag(bag_path)
-    assert bag.counts["/joint_states"] == 3 and bag.counts["/tf"] == 0
+    assert bag.counts[contract.JOINT_STATES.name] == 3 and bag.counts[contract.TF.name] == 0
     node.destroy_node()
 
 
@@ -283,7 +284,7 @@ def test_states_of_another_robot_get_no_tf_and_one_warning(launch, ros_context, 
     ({"flush_period": 0.0}, "parameter flush_period: expected a positive number"),
     ({"flush_period": "soon"}, "flush_period"),  # wrong type: rclpy's own message, one line
     ({"topics": '["/a b:std_msgs/msg/String"]'}, "Invalid topic name"),
-    ({"topics": '["/tf"]'}, "parameter topics: /tf is written from /joint_states"),
+    ({"topics": '[contract.TF.name]'}, "parameter topics: /tf is written from /joint_states"),
     ({"robot_description_file": "nope.yaml"}, "robot_description_file: expected an existing"),
 ])
 def test_bad_parameters_are_one_clear_line(launch, tmp_path, parameters, message):

@@ -6,6 +6,7 @@ import yaml
 from arm_model import Robot
 from arm_model.urdf import joint_transforms, link_names, robot_urdf
 from arm_motion.tf import TF_MESSAGE, TfEncoder, matrix, read_tf
+from arm_ros import contract
 
 # What `ros2 topic info -v /tf` reports for robot_state_publisher's /tf on ROS 2 Jazzy
 # (the type's RIHS01 hash, from its type description).
@@ -82,14 +83,14 @@ def test_a_runs_bag_has_tf_for_every_state_equal_to_fkine(tmp_path, monkeypatch,
         scenario=str(scenario), out=str(tmp_path / "run"), progress=False, plots=False))
     robot = Robot.default()
     bag = read_bag(result.bag)
-    states = bag["/joint_states"]
+    states = bag[contract.JOINT_STATES.name]
     samples = read_tf(result.bag)
-    assert bag.types["/tf"] == TF_MESSAGE
-    assert len(samples) == len(states) == bag.counts["/tf"] >= 301
+    assert bag.types[contract.TF.name] == TF_MESSAGE
+    assert len(samples) == len(states) == bag.counts[contract.TF.name] >= 301
     from rosbags.rosbag2 import Reader
     with Reader(result.bag) as reader:
         state_receive_ns = [t for _, t, _ in reader.messages(
-            connections=[c for c in reader.connections if c.topic == "/joint_states"])]
+            connections=[c for c in reader.connections if c.topic == contract.JOINT_STATES.name])]
     names = link_names(robot.n)
     for k, sample in enumerate(samples):
         assert sample.stamp_ns == states.stamp_ns[k]
@@ -98,10 +99,10 @@ def test_a_runs_bag_has_tf_for_every_state_equal_to_fkine(tmp_path, monkeypatch,
         np.testing.assert_allclose(sample.compose("base_link", "tool0"),
                                    robot.fkine(states.position[k]), rtol=0, atol=1e-9)
     # the robot description is in the bag, latched, and is the plant's URDF
-    assert bag["/robot_description"] == [robot_urdf(robot)]
+    assert bag[contract.ROBOT_DESCRIPTION.name] == [robot_urdf(robot)]
     metadata = yaml.safe_load((result.bag / "metadata.yaml").read_text())
     topics = {t["topic_metadata"]["name"]: t["topic_metadata"]
               for t in metadata["rosbag2_bagfile_information"]["topics_with_message_count"]}
-    assert topics["/tf"]["type_description_hash"] == JAZZY_TF_HASH
-    assert topics["/robot_description"]["offered_qos_profiles"][0]["durability"] == \
+    assert topics[contract.TF.name]["type_description_hash"] == JAZZY_TF_HASH
+    assert topics[contract.ROBOT_DESCRIPTION.name]["offered_qos_profiles"][0]["durability"] == \
         "transient_local"
