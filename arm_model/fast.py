@@ -169,9 +169,16 @@ def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, t
 @njit(cache=True)
 def _tip_wrench(rot, wrench, tip_force, tip_moment):
     """Express a base-frame wrench (6,) in the flange frame."""
+    _tip_wrench_into(rot, wrench, tip_force, tip_moment, np.empty((3, 3)), np.empty((3, 3)))
+
+
+@njit(cache=True)
+def _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step):
+    """``_tip_wrench`` with its two (3, 3) scratch matrices given."""
     n = rot.shape[0]
-    total = np.eye(3)
-    step = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            total[r, c] = 1.0 if r == c else 0.0
     for i in range(n):  # R(0, n) by hand: numba's @ on 3x3 goes through BLAS, ~1 us a call
         for r in range(3):
             for c in range(3):
@@ -213,11 +220,21 @@ def _unpack(params, n):
 def _bias(params, q, qd, wrench, rot, pos, work, out):
     """N(q, qd) = C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out``."""
     n = q.shape[0]
+    _bias_into(params, q, qd, wrench, rot, pos, work, out, np.empty(3), np.empty(3),
+               np.empty((3, 3)), np.empty((3, 3)), np.zeros(n), np.empty(3))
+
+
+@njit(cache=True)
+def _bias_into(params, q, qd, wrench, rot, pos, work, out, tip_force, tip_moment, total, step,
+               zeros, base_accel):
+    """``_bias`` with its scratch given: tip_force, tip_moment, base_accel (3,), total,
+    step (3, 3), zeros (n,) (must hold zeros: the qdd of the bias)."""
+    n = q.shape[0]
     dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
-    tip_force = np.empty(3)
-    tip_moment = np.empty(3)
-    _tip_wrench(rot, wrench, tip_force, tip_moment)
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, np.zeros(n), -gravity, tip_force,
+    _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step)
+    for r in range(3):
+        base_accel[r] = -gravity[r]
+    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, zeros, base_accel, tip_force,
           tip_moment, out, work)
     for i in range(n):
         out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
@@ -242,14 +259,17 @@ def _inertia_from_frames(params, poses, out):
     """B(q) = sum over lumped links of m Jp^T Jp + Jo^T (R I R^T) Jo, plus for each rotor
     I_m u u^T with u_j = z_k . z_j (j < k) and u_k = k_r (eq. 18 with axial rotors)."""
     n = out.shape[0]
+    _inertia_into(params, poses, out, np.empty((3, n)), np.empty((3, n)), np.empty(3),
+                  np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
+
+
+@njit(cache=True)
+def _inertia_into(params, poses, out, jp, jo, centre, world, tmp, u):
+    """``_inertia_from_frames`` with its scratch given: jp, jo (3, n), centre (3,),
+    world, tmp (3, 3), u (n,)."""
+    n = out.shape[0]
     _, mass, com, inertia, rotor, ratio, _, _, _ = _unpack(params, n)
     out[:, :] = 0.0
-    jp = np.empty((3, n))
-    jo = np.empty((3, n))
-    centre = np.empty(3)
-    world = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    u = np.empty(n)
     for i in range(n):
         pose = poses[i + 1]
         for r in range(3):
@@ -304,16 +324,8 @@ def inverse_dynamics(params, q, qd, qdd, wrench):
     the flange on the environment, moment about the flange origin.
     """
     n = q.shape[0]
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
-    rot, pos = _geometry(params, q)
-    tip_force = np.empty(3)
-    tip_moment = np.empty(3)
-    _tip_wrench(rot, wrench, tip_force, tip_moment)
     tau = np.empty(n)
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, -gravity, tip_force,
-          tip_moment, tau, _workspace(n))
-    for i in range(n):
-        tau[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
+    inverse_dynamics_into(params, q, qd, qdd, wrench, make_data(n), tau)
     return tau
 
 
@@ -330,39 +342,9 @@ def inertia_matrix(params, q):
 def forward_dynamics(params, q, qd, tau, wrench):
     """qdd = B^-1 (tau - N) by Cholesky, (n,) rad/s^2 (paper eq. 32)."""
     n = q.shape[0]
-    rot, pos = _geometry(params, q)
-    work = _workspace(n)
-    bias = np.empty(n)
-    _bias(params, q, qd, wrench, rot, pos, work, bias)
-    b = np.empty((n, n))
-    _inertia_from_frames(params, _frames_from_geometry(rot, pos), b)
-    rhs = tau - bias
-    # Cholesky B = L L^T, then two triangular solves
-    low = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            acc = b[i, j]
-            for k in range(j):
-                acc -= low[i, k] * low[j, k]
-            if i == j:
-                if acc <= 0.0:
-                    raise ValueError("inertia matrix is not positive definite")
-                low[i, i] = np.sqrt(acc)
-            else:
-                low[i, j] = acc / low[j, j]
-    y = np.empty(n)
-    for i in range(n):
-        acc = rhs[i]
-        for k in range(i):
-            acc -= low[i, k] * y[k]
-        y[i] = acc / low[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, n):
-            acc -= low[k, i] * x[k]
-        x[i] = acc / low[i, i]
-    return x
+    out = np.empty(n)
+    forward_dynamics_into(params, q, qd, tau, wrench, make_data(n), out)
+    return out
 
 
 @njit(cache=True)
@@ -374,11 +356,22 @@ def frames(params, q):
 
 @njit(cache=True)
 def _frames_from_geometry(rot, pos):
+    out = np.zeros((rot.shape[0] + 1, 4, 4))
+    _frames_into(rot, pos, out)
+    return out
+
+
+@njit(cache=True)
+def _frames_into(rot, pos, out):
+    """Poses of DH frames 0..n in the base frame into ``out`` (n+1, 4, 4)."""
     n = rot.shape[0]
-    out = np.zeros((n + 1, 4, 4))
     for r in range(4):
-        out[0, r, r] = 1.0
+        for c in range(4):
+            out[0, r, c] = 1.0 if r == c else 0.0
     for i in range(n):
+        out[i + 1, 3, 0] = 0.0
+        out[i + 1, 3, 1] = 0.0
+        out[i + 1, 3, 2] = 0.0
         out[i + 1, 3, 3] = 1.0
         for r in range(3):
             for c in range(3):
@@ -388,7 +381,6 @@ def _frames_from_geometry(rot, pos):
             out[i + 1, r, 3] = out[i, r, 3] + (out[i + 1, r, 0] * pos[i, 0]
                                                + out[i + 1, r, 1] * pos[i, 1]
                                                + out[i + 1, r, 2] * pos[i, 2])
-    return out
 
 
 @njit(cache=True)
@@ -544,3 +536,98 @@ def coriolis(params, q, qd):
                 total += (d_b[k, i, j] + d_b[j, i, k] - d_b[i, j, k]) * qd[k]
             out[i, j] = 0.5 * total
     return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Allocation-free forward and inverse dynamics: the Model/Data split of Pinocchio. ``params``
+# is the model (constant, shared); ``make_data(n)`` the data (every scratch array of one call,
+# made once and reused). The arithmetic is that of the allocating functions above, which call
+# these, so both give the same bits.
+
+
+@njit(cache=True)
+def make_data(n):
+    """Scratch of ``forward_dynamics_into`` / ``inverse_dynamics_into`` for an n-joint model:
+    a tuple of arrays carved from one buffer (one allocation)."""
+    sizes = (9 * n, 3 * n, 16 * (n + 1), 3, 3, 3, 9, 9, n, n, n * n, n * n, n, n, 3 * n,
+             3 * n, 3, 9, 9, n)
+    total = 0
+    for size in sizes:
+        total += size
+    buffer = np.zeros(total)
+    views = []
+    k = 0
+    for size in sizes:
+        views.append(buffer[k:k + size])
+        k += size
+    rot = views[0].reshape((n, 3, 3))
+    pos = views[1].reshape((n, 3))
+    poses = views[2].reshape((n + 1, 4, 4))
+    tip_force, tip_moment, base_accel = views[3], views[4], views[5]
+    total3, step3 = views[6].reshape((3, 3)), views[7].reshape((3, 3))
+    zeros, bias = views[8], views[9]
+    b, low = views[10].reshape((n, n)), views[11].reshape((n, n))
+    y, rhs = views[12], views[13]
+    jp, jo = views[14].reshape((3, n)), views[15].reshape((3, n))
+    centre, world, tmp = views[16], views[17].reshape((3, 3)), views[18].reshape((3, 3))
+    u = views[19]
+    return (rot, pos, poses, _workspace(n), tip_force, tip_moment, base_accel, total3, step3,
+            zeros, bias, b, low, y, rhs, jp, jo, centre, world, tmp, u)
+
+
+@njit(cache=True)
+def forward_dynamics_into(params, q, qd, tau, wrench, data, out):
+    """qdd = B^-1 (tau - N) by Cholesky into ``out`` (n,) rad/s^2 (paper eq. 32), with the
+    scratch ``data`` of ``make_data``: no allocation. Raises ValueError if B is not positive
+    definite."""
+    n = q.shape[0]
+    (rot, pos, poses, work, tip_force, tip_moment, base_accel, total3, step3, zeros, bias, b,
+     low, y, rhs, jp, jo, centre, world, tmp, u) = data
+    _link_rotations(params[:4 * n].reshape((n, 4)), q, rot, pos)
+    _bias_into(params, q, qd, wrench, rot, pos, work, bias, tip_force, tip_moment, total3, step3,
+               zeros, base_accel)
+    _frames_into(rot, pos, poses)
+    _inertia_into(params, poses, b, jp, jo, centre, world, tmp, u)
+    for i in range(n):
+        rhs[i] = tau[i] - bias[i]
+    # Cholesky B = L L^T, then two triangular solves
+    for i in range(n):
+        for j in range(i + 1):
+            acc = b[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    raise ValueError("inertia matrix is not positive definite")
+                low[i, i] = np.sqrt(acc)
+            else:
+                low[i, j] = acc / low[j, j]
+    for i in range(n):
+        acc = rhs[i]
+        for k in range(i):
+            acc -= low[i, k] * y[k]
+        y[i] = acc / low[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= low[k, i] * out[k]
+        out[i] = acc / low[i, i]
+
+
+@njit(cache=True)
+def inverse_dynamics_into(params, q, qd, qdd, wrench, data, out):
+    """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out`` (n,) N m
+    (paper eq. 30), with the scratch ``data`` of ``make_data``: no allocation."""
+    n = q.shape[0]
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    rot, pos, work, tip_force, tip_moment, base_accel = (data[0], data[1], data[3], data[4],
+                                                         data[5], data[6])
+    total3, step3 = data[7], data[8]
+    _link_rotations(params[:4 * n].reshape((n, 4)), q, rot, pos)
+    _tip_wrench_into(rot, wrench, tip_force, tip_moment, total3, step3)
+    for r in range(3):
+        base_accel[r] = -gravity[r]
+    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
+          tip_moment, out, work)
+    for i in range(n):
+        out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
