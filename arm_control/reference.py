@@ -92,6 +92,12 @@ class JointTrajectory:
         """Time of the last point, s."""
         return float(self.times[-1])
 
+    @property
+    def segment_table(self) -> np.ndarray:
+        """(m-1, 6, 3n): per segment, row j multiplies s^j = (t - t_k)^j to give
+        [q_d | qd_d | qdd_d] (what ``sample`` evaluates; for compiled samplers)."""
+        return self._stacked
+
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired (q_d rad, qd_d rad/s, qdd_d rad/s^2), each (n,), at ``t`` s from start."""
         times = self.times

@@ -71,6 +71,27 @@ def _link_rotations(dh, q, rot, pos):
 
 
 @njit(cache=True)
+def _link_rotations_trig(dh, trig, q, rot, pos):
+    """``_link_rotations`` with cos and sin of each alpha given, trig (n, 2)."""
+    for i in range(q.shape[0]):
+        theta = q[i] + dh[i, 3]
+        ct, st = np.cos(theta), np.sin(theta)
+        ca, sa = trig[i, 0], trig[i, 1]
+        rot[i, 0, 0] = ct
+        rot[i, 0, 1] = -st * ca
+        rot[i, 0, 2] = st * sa
+        rot[i, 1, 0] = st
+        rot[i, 1, 1] = ct * ca
+        rot[i, 1, 2] = -ct * sa
+        rot[i, 2, 0] = 0.0
+        rot[i, 2, 1] = sa
+        rot[i, 2, 2] = ca
+        pos[i, 0] = dh[i, 0]
+        pos[i, 1] = dh[i, 2] * sa
+        pos[i, 2] = dh[i, 2] * ca
+
+
+@njit(cache=True)
 def _workspace(n):
     """Scratch arrays of one recursion (the per-call "data" of the Model/Data split),
     carved from one buffer because each allocation costs more than the arithmetic."""
@@ -97,73 +118,75 @@ def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, t
     moment about the flange origin, in the flange frame. Writes tau (n,).
     """
     n = qd.shape[0]
-    w, wd, acc, ac, spin_rate, rotor_moment, vectors = work
-    w[0, :] = 0.0
-    wd[0, :] = 0.0
-    acc[0, :] = base_accel
-    tmp, tmp2, v, vd = vectors[0], vectors[1], vectors[2], vectors[3]
+    w, wd, acc, ac, spin_rate, rotor_moment, _ = work
+    # scalars and indices only: a view per vector costs more than its arithmetic
+    for r in range(3):
+        w[0, r] = 0.0
+        wd[0, r] = 0.0
+        acc[0, r] = base_accel[r]
     for i in range(n):
-        # rotor i on link i-1 (frame i): spin s = w.z + k qd, axial rate sd
         s = w[i, 2] + ratio[i] * qd[i]
         spin_rate[i] = wd[i, 2] + ratio[i] * qdd[i]
         rotor_moment[i, 0] = rotor[i] * s * w[i, 1]
         rotor_moment[i, 1] = -rotor[i] * s * w[i, 0]
         rotor_moment[i, 2] = rotor[i] * spin_rate[i]
-        # link i: w_i = R^T (w + qd z), wd_i = R^T (wd + qdd z + qd w x z)
-        v[0] = w[i, 0]
-        v[1] = w[i, 1]
-        v[2] = w[i, 2] + qd[i]
-        vd[0] = wd[i, 0] + qd[i] * w[i, 1]
-        vd[1] = wd[i, 1] - qd[i] * w[i, 0]
-        vd[2] = wd[i, 2] + qdd[i]
+        v0 = w[i, 0]; v1 = w[i, 1]; v2 = w[i, 2] + qd[i]
+        d0 = wd[i, 0] + qd[i] * w[i, 1]
+        d1 = wd[i, 1] - qd[i] * w[i, 0]
+        d2 = wd[i, 2] + qdd[i]
+        a0 = acc[i, 0]; a1 = acc[i, 1]; a2 = acc[i, 2]
         for r in range(3):
-            w[i + 1, r] = rot[i, 0, r] * v[0] + rot[i, 1, r] * v[1] + rot[i, 2, r] * v[2]
-            wd[i + 1, r] = rot[i, 0, r] * vd[0] + rot[i, 1, r] * vd[1] + rot[i, 2, r] * vd[2]
-            acc[i + 1, r] = (rot[i, 0, r] * acc[i, 0] + rot[i, 1, r] * acc[i, 1]
-                             + rot[i, 2, r] * acc[i, 2])
-        # origin acceleration: a_i = R^T a + wd x p + w x (w x p)
-        _cross(w[i + 1], pos[i], tmp)
-        _cross(w[i + 1], tmp, tmp2)
-        _cross(wd[i + 1], pos[i], tmp)
-        for r in range(3):
-            acc[i + 1, r] += tmp[r] + tmp2[r]
-        _cross(w[i + 1], com[i], tmp)
-        _cross(w[i + 1], tmp, tmp2)
-        _cross(wd[i + 1], com[i], tmp)
-        for r in range(3):
-            ac[i, r] = acc[i + 1, r] + tmp[r] + tmp2[r]
-
-    f_next, n_next, force, moment, arm = vectors[4], vectors[5], vectors[6], vectors[7], vectors[8]
-    f_next[:] = tip_force
-    n_next[:] = tip_moment
-    iw = tmp2
+            w[i + 1, r] = rot[i, 0, r] * v0 + rot[i, 1, r] * v1 + rot[i, 2, r] * v2
+            wd[i + 1, r] = rot[i, 0, r] * d0 + rot[i, 1, r] * d1 + rot[i, 2, r] * d2
+            acc[i + 1, r] = rot[i, 0, r] * a0 + rot[i, 1, r] * a1 + rot[i, 2, r] * a2
+        wx, wy, wz = w[i + 1, 0], w[i + 1, 1], w[i + 1, 2]
+        ax, ay, az = wd[i + 1, 0], wd[i + 1, 1], wd[i + 1, 2]
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        # tmp = w x p ; tmp2 = w x tmp ; tmp = wd x p
+        t0 = wy * pz - wz * py; t1 = wz * px - wx * pz; t2 = wx * py - wy * px
+        u0 = wy * t2 - wz * t1; u1 = wz * t0 - wx * t2; u2 = wx * t1 - wy * t0
+        t0 = ay * pz - az * py; t1 = az * px - ax * pz; t2 = ax * py - ay * px
+        acc[i + 1, 0] += t0 + u0
+        acc[i + 1, 1] += t1 + u1
+        acc[i + 1, 2] += t2 + u2
+        cx, cy, cz = com[i, 0], com[i, 1], com[i, 2]
+        t0 = wy * cz - wz * cy; t1 = wz * cx - wx * cz; t2 = wx * cy - wy * cx
+        u0 = wy * t2 - wz * t1; u1 = wz * t0 - wx * t2; u2 = wx * t1 - wy * t0
+        t0 = ay * cz - az * cy; t1 = az * cx - ax * cz; t2 = ax * cy - ay * cx
+        ac[i, 0] = acc[i + 1, 0] + t0 + u0
+        ac[i, 1] = acc[i + 1, 1] + t1 + u1
+        ac[i, 2] = acc[i + 1, 2] + t2 + u2
+    f0, f1, f2 = tip_force[0], tip_force[1], tip_force[2]
+    n0, n1, n2 = tip_moment[0], tip_moment[1], tip_moment[2]
     for i in range(n - 1, -1, -1):
         m = mass[i]
-        for r in range(3):
-            force[r] = m * ac[i, r]
-            iw[r] = inertia[i, r, 0] * w[i + 1, 0] + inertia[i, r, 1] * w[i + 1, 1] \
-                + inertia[i, r, 2] * w[i + 1, 2]
-        _cross(w[i + 1], iw, moment)
-        for r in range(3):
-            moment[r] += inertia[i, r, 0] * wd[i + 1, 0] + inertia[i, r, 1] * wd[i + 1, 1] \
-                + inertia[i, r, 2] * wd[i + 1, 2]
-            arm[r] = pos[i, r] + com[i, r]
-        # about O(i-1): N + (p + c) x F + n_next + p x f_next + rotor i+1 moment
-        _cross(arm, force, tmp)
-        _cross(pos[i], f_next, tmp2)
-        for r in range(3):
-            moment[r] += tmp[r] + n_next[r] + tmp2[r]
-            force[r] += f_next[r]
+        F0 = m * ac[i, 0]; F1 = m * ac[i, 1]; F2 = m * ac[i, 2]
+        wx, wy, wz = w[i + 1, 0], w[i + 1, 1], w[i + 1, 2]
+        ax, ay, az = wd[i + 1, 0], wd[i + 1, 1], wd[i + 1, 2]
+        I = inertia[i]
+        iw0 = I[0, 0] * wx + I[0, 1] * wy + I[0, 2] * wz
+        iw1 = I[1, 0] * wx + I[1, 1] * wy + I[1, 2] * wz
+        iw2 = I[2, 0] * wx + I[2, 1] * wy + I[2, 2] * wz
+        M0 = wy * iw2 - wz * iw1; M1 = wz * iw0 - wx * iw2; M2 = wx * iw1 - wy * iw0
+        M0 += I[0, 0] * ax + I[0, 1] * ay + I[0, 2] * az
+        M1 += I[1, 0] * ax + I[1, 1] * ay + I[1, 2] * az
+        M2 += I[2, 0] * ax + I[2, 1] * ay + I[2, 2] * az
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        r0 = px + com[i, 0]; r1 = py + com[i, 1]; r2 = pz + com[i, 2]
+        t0 = r1 * F2 - r2 * F1; t1 = r2 * F0 - r0 * F2; t2 = r0 * F1 - r1 * F0
+        u0 = py * f2 - pz * f1; u1 = pz * f0 - px * f2; u2 = px * f1 - py * f0
+        M0 += t0 + n0 + u0; M1 += t1 + n1 + u1; M2 += t2 + n2 + u2
+        F0 += f0; F1 += f1; F2 += f2
         if i + 1 < n:
-            for r in range(3):
-                moment[r] += rotor_moment[i + 1, r]
-        # joint axis z(i-1) in frame i is R^T e3 = row 2 of R
-        tau[i] = (rot[i, 2, 0] * moment[0] + rot[i, 2, 1] * moment[1] + rot[i, 2, 2] * moment[2]
+            M0 += rotor_moment[i + 1, 0]; M1 += rotor_moment[i + 1, 1]; M2 += rotor_moment[i + 1, 2]
+        tau[i] = (rot[i, 2, 0] * M0 + rot[i, 2, 1] * M1 + rot[i, 2, 2] * M2
                   + ratio[i] * rotor[i] * spin_rate[i])
-        for r in range(3):
-            f_next[r] = rot[i, r, 0] * force[0] + rot[i, r, 1] * force[1] + rot[i, r, 2] * force[2]
-            n_next[r] = rot[i, r, 0] * moment[0] + rot[i, r, 1] * moment[1] \
-                + rot[i, r, 2] * moment[2]
+        f0 = rot[i, 0, 0] * F0 + rot[i, 0, 1] * F1 + rot[i, 0, 2] * F2
+        f1 = rot[i, 1, 0] * F0 + rot[i, 1, 1] * F1 + rot[i, 1, 2] * F2
+        f2 = rot[i, 2, 0] * F0 + rot[i, 2, 1] * F1 + rot[i, 2, 2] * F2
+        n0 = rot[i, 0, 0] * M0 + rot[i, 0, 1] * M1 + rot[i, 0, 2] * M2
+        n1 = rot[i, 1, 0] * M0 + rot[i, 1, 1] * M1 + rot[i, 1, 2] * M2
+        n2 = rot[i, 2, 0] * M0 + rot[i, 2, 1] * M1 + rot[i, 2, 2] * M2
 
 
 @njit(cache=True)
@@ -184,10 +207,20 @@ def _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step):
             for c in range(3):
                 step[r, c] = (total[r, 0] * rot[i, 0, c] + total[r, 1] * rot[i, 1, c]
                               + total[r, 2] * rot[i, 2, c])
-        total[:, :] = step
+        for r in range(3):
+            for c in range(3):
+                total[r, c] = step[r, c]
+    _wrench_in_frame(total, wrench, tip_force, tip_moment)
+
+
+@njit(cache=True)
+def _wrench_in_frame(rotation, wrench, tip_force, tip_moment):
+    """R^T f, R^T m of a base-frame wrench (6,), R (3, 3) or wider the frame's orientation."""
     for r in range(3):
-        tip_force[r] = total[0, r] * wrench[0] + total[1, r] * wrench[1] + total[2, r] * wrench[2]
-        tip_moment[r] = total[0, r] * wrench[3] + total[1, r] * wrench[4] + total[2, r] * wrench[5]
+        tip_force[r] = (rotation[0, r] * wrench[0] + rotation[1, r] * wrench[1]
+                        + rotation[2, r] * wrench[2])
+        tip_moment[r] = (rotation[0, r] * wrench[3] + rotation[1, r] * wrench[4]
+                         + rotation[2, r] * wrench[5])
 
 
 def pack(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity) -> np.ndarray:
@@ -217,21 +250,14 @@ def _unpack(params, n):
 
 
 @njit(cache=True)
-def _bias(params, q, qd, wrench, rot, pos, work, out):
-    """N(q, qd) = C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out``."""
-    n = q.shape[0]
-    _bias_into(params, q, qd, wrench, rot, pos, work, out, np.empty(3), np.empty(3),
-               np.empty((3, 3)), np.empty((3, 3)), np.zeros(n), np.empty(3))
-
-
-@njit(cache=True)
-def _bias_into(params, q, qd, wrench, rot, pos, work, out, tip_force, tip_moment, total, step,
-               zeros, base_accel):
-    """``_bias`` with its scratch given: tip_force, tip_moment, base_accel (3,), total,
-    step (3, 3), zeros (n,) (must hold zeros: the qdd of the bias)."""
-    n = q.shape[0]
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
-    _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step)
+def _bias_into(model, qd, rot, pos, work, out, tip_force, tip_moment, zeros, base_accel):
+    """``_bias`` from the unpacked model, given the flange wrench in the flange frame
+    (tip_force, tip_moment (3,)) and scratch: zeros (n,) (must hold zeros: the qdd of the
+    bias), base_accel (3,)."""
+    n = qd.shape[0]
+    dh, mass, com, inertia, rotor, ratio = model[0], model[1], model[2], model[3], model[4], \
+        model[5]
+    viscous, coulomb, gravity = model[6], model[7], model[8]
     for r in range(3):
         base_accel[r] = -gravity[r]
     _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, zeros, base_accel, tip_force,
@@ -259,32 +285,44 @@ def _inertia_from_frames(params, poses, out):
     """B(q) = sum over lumped links of m Jp^T Jp + Jo^T (R I R^T) Jo, plus for each rotor
     I_m u u^T with u_j = z_k . z_j (j < k) and u_k = k_r (eq. 18 with axial rotors)."""
     n = out.shape[0]
-    _inertia_into(params, poses, out, np.empty((3, n)), np.empty((3, n)), np.empty(3),
+    _inertia_into(_unpack(params, n), poses, out, np.empty((3, n)), np.empty((3, n)), np.empty(3),
                   np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
 
 
 @njit(cache=True)
-def _inertia_into(params, poses, out, jp, jo, centre, world, tmp, u):
-    """``_inertia_from_frames`` with its scratch given: jp, jo (3, n), centre (3,),
-    world, tmp (3, 3), u (n,)."""
+def _inertia_into(model, poses, out, jp, jo, centre, world, tmp, u):
+    """``_inertia_from_frames`` from the unpacked model, with its scratch given: jp, jo
+    (3, n), centre (3,), world, tmp (3, 3), u (n,)."""
     n = out.shape[0]
-    _, mass, com, inertia, rotor, ratio, _, _, _ = _unpack(params, n)
-    out[:, :] = 0.0
+    mass, com, inertia, rotor, ratio = model[1], model[2], model[3], model[4], model[5]
+    for a in range(n):
+        for b in range(n):
+            out[a, b] = 0.0
+    # indices only, no views: a view per vector costs more than its arithmetic
     for i in range(n):
-        pose = poses[i + 1]
+        p = i + 1
         for r in range(3):
-            centre[r] = pose[r, 3] + pose[r, 0] * com[i, 0] + pose[r, 1] * com[i, 1] \
-                + pose[r, 2] * com[i, 2]
+            centre[r] = poses[p, r, 3] + poses[p, r, 0] * com[i, 0] + poses[p, r, 1] * com[i, 1] \
+                + poses[p, r, 2] * com[i, 2]
         for r in range(3):  # R I R^T
             for c in range(3):
-                tmp[r, c] = pose[r, 0] * inertia[i, 0, c] + pose[r, 1] * inertia[i, 1, c] \
-                    + pose[r, 2] * inertia[i, 2, c]
+                tmp[r, c] = poses[p, r, 0] * inertia[i, 0, c] + poses[p, r, 1] * inertia[i, 1, c] \
+                    + poses[p, r, 2] * inertia[i, 2, c]
         for r in range(3):
             for c in range(3):
-                world[r, c] = tmp[r, 0] * pose[c, 0] + tmp[r, 1] * pose[c, 1] + tmp[r, 2] * pose[c, 2]
-        _point_jacobian(poses, i + 1, centre, jp)
-        for j in range(i + 1):
-            jo[:, j] = poses[j, :3, 2]
+                world[r, c] = tmp[r, 0] * poses[p, c, 0] + tmp[r, 1] * poses[p, c, 1] \
+                    + tmp[r, 2] * poses[p, c, 2]
+        for j in range(i + 1):  # _point_jacobian, and the angular columns z_j
+            dx = centre[0] - poses[j, 0, 3]
+            dy = centre[1] - poses[j, 1, 3]
+            dz = centre[2] - poses[j, 2, 3]
+            z0, z1, z2 = poses[j, 0, 2], poses[j, 1, 2], poses[j, 2, 2]
+            jp[0, j] = z1 * dz - z2 * dy
+            jp[1, j] = z2 * dx - z0 * dz
+            jp[2, j] = z0 * dy - z1 * dx
+            jo[0, j] = z0
+            jo[1, j] = z1
+            jo[2, j] = z2
         m = mass[i]
         for a in range(i + 1):
             iw0 = world[0, 0] * jo[0, a] + world[0, 1] * jo[1, a] + world[0, 2] * jo[2, a]
@@ -295,9 +333,9 @@ def _inertia_into(params, poses, out, jp, jo, centre, world, tmp, u):
                     + iw0 * jo[0, b] + iw1 * jo[1, b] + iw2 * jo[2, b]
                 out[a, b] += value
     for k in range(n):  # rotor k spins about z of frame k (its carrier, link k-1)
-        axis = poses[k, :3, 2]
+        x0, x1, x2 = poses[k, 0, 2], poses[k, 1, 2], poses[k, 2, 2]
         for j in range(k):
-            u[j] = axis[0] * poses[j, 0, 2] + axis[1] * poses[j, 1, 2] + axis[2] * poses[j, 2, 2]
+            u[j] = x0 * poses[j, 0, 2] + x1 * poses[j, 1, 2] + x2 * poses[j, 2, 2]
         u[k] = ratio[k]
         for a in range(k + 1):
             for b in range(a + 1):
@@ -325,7 +363,7 @@ def inverse_dynamics(params, q, qd, qdd, wrench):
     """
     n = q.shape[0]
     tau = np.empty(n)
-    inverse_dynamics_into(params, q, qd, qdd, wrench, make_data(n), tau)
+    inverse_dynamics_into(unpack(params), q, qd, qdd, wrench, make_data(n), tau)
     return tau
 
 
@@ -343,7 +381,7 @@ def forward_dynamics(params, q, qd, tau, wrench):
     """qdd = B^-1 (tau - N) by Cholesky, (n,) rad/s^2 (paper eq. 32)."""
     n = q.shape[0]
     out = np.empty(n)
-    forward_dynamics_into(params, q, qd, tau, wrench, make_data(n), out)
+    forward_dynamics_into(unpack(params), q, qd, tau, wrench, make_data(n), out)
     return out
 
 
@@ -576,18 +614,33 @@ def make_data(n):
 
 
 @njit(cache=True)
-def forward_dynamics_into(params, q, qd, tau, wrench, data, out):
-    """qdd = B^-1 (tau - N) by Cholesky into ``out`` (n,) rad/s^2 (paper eq. 32), with the
-    scratch ``data`` of ``make_data``: no allocation. Raises ValueError if B is not positive
-    definite."""
+def unpack(params):
+    """The model of ``pack`` as its tuple of arrays (dh, mass, com, inertia, rotor, ratio,
+    viscous, coulomb, gravity, trig: cos and sin of each alpha (n, 2)), the first argument of
+    the ``_into`` functions: unpacked once per loop, not per call."""
+    n = (params.shape[0] - 3) // 21
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    trig = np.empty((n, 2))
+    for i in range(n):
+        trig[i, 0] = np.cos(dh[i, 1])
+        trig[i, 1] = np.sin(dh[i, 1])
+    return dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, trig
+
+
+@njit(cache=True)
+def forward_dynamics_into(model, q, qd, tau, wrench, data, out):
+    """qdd = B^-1 (tau - N) by Cholesky into ``out`` (n,) rad/s^2 (paper eq. 32), from the
+    ``unpack``-ed model with the scratch ``data`` of ``make_data``: no allocation. Raises
+    ValueError if B is not positive definite."""
     n = q.shape[0]
     (rot, pos, poses, work, tip_force, tip_moment, base_accel, total3, step3, zeros, bias, b,
      low, y, rhs, jp, jo, centre, world, tmp, u) = data
-    _link_rotations(params[:4 * n].reshape((n, 4)), q, rot, pos)
-    _bias_into(params, q, qd, wrench, rot, pos, work, bias, tip_force, tip_moment, total3, step3,
-               zeros, base_accel)
+    _link_rotations_trig(model[0], model[9], q, rot, pos)
     _frames_into(rot, pos, poses)
-    _inertia_into(params, poses, b, jp, jo, centre, world, tmp, u)
+    # R(0, n) is the flange frame's rotation, the same product _tip_wrench forms
+    _wrench_in_frame(poses[n], wrench, tip_force, tip_moment)
+    _bias_into(model, qd, rot, pos, work, bias, tip_force, tip_moment, zeros, base_accel)
+    _inertia_into(model, poses, b, jp, jo, centre, world, tmp, u)
     for i in range(n):
         rhs[i] = tau[i] - bias[i]
     # Cholesky B = L L^T, then two triangular solves
@@ -615,16 +668,16 @@ def forward_dynamics_into(params, q, qd, tau, wrench, data, out):
 
 
 @njit(cache=True)
-def inverse_dynamics_into(params, q, qd, qdd, wrench, data, out):
+def inverse_dynamics_into(model, q, qd, qdd, wrench, data, out):
     """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out`` (n,) N m
-    (paper eq. 30), with the scratch ``data`` of ``make_data``: no allocation."""
+    (paper eq. 30), from the ``unpack``-ed model with the scratch ``data`` of ``make_data``:
+    no allocation."""
     n = q.shape[0]
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, trig = model
     rot, pos, work, tip_force, tip_moment, base_accel = (data[0], data[1], data[3], data[4],
                                                          data[5], data[6])
-    total3, step3 = data[7], data[8]
-    _link_rotations(params[:4 * n].reshape((n, 4)), q, rot, pos)
-    _tip_wrench_into(rot, wrench, tip_force, tip_moment, total3, step3)
+    _link_rotations_trig(dh, trig, q, rot, pos)
+    _tip_wrench_into(rot, wrench, tip_force, tip_moment, data[7], data[8])
     for r in range(3):
         base_accel[r] = -gravity[r]
     _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,

@@ -3,8 +3,12 @@
 ``run_closed_loop`` does what the two nodes do in lockstep, step for step with the same
 cores and the same integer-nanosecond clock, so a lockstep run over DDS reproduces it to
 the last bit; ``command_delay=1`` applies each command one period late, as the realtime
-mode does on an idle machine. Used by the tests and by the orchestrator's
-``--transport inproc``.
+mode does on an idle machine. Used by the tests, by the orchestrator's ``--transport
+inproc`` and by sweeps.
+
+Two engines run the same loop: ``compiled`` (the default; ``arm_sim.compiled``, the whole loop
+in one numba function) and ``python`` (the loop below, step by step through the Plant and
+Controller objects): the readable reference the compiled one is tested against.
 """
 from __future__ import annotations
 
@@ -14,8 +18,12 @@ import numpy as np
 
 from arm_control.controller import Controller
 from arm_control.reference import JointTrajectory
+from arm_sim import compiled
 from arm_sim.disturbance import Disturbance, FlangeWrench
 from arm_sim.plant import Plant, PlantDivergence, seconds, step_time_ns
+
+
+ENGINES = ("compiled", "python")
 
 
 @dataclass
@@ -55,7 +63,7 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
                     disturbance: Disturbance | None = None, wrench: FlangeWrench | None = None,
                     controller_knows_wrench: bool = False, gravity: bool = True,
                     command_delay: int = 0, hold: str = "zoh", start_tolerance: float = np.inf,
-                    on_start_error: str = "accept") -> LoopResult:
+                    on_start_error: str = "accept", engine: str = "compiled") -> LoopResult:
     """Run plant and controller for ``duration`` s at ``rate_hz``; returns a LoopResult.
 
     plant_robot / controller_robot: ``arm_model.Robot`` of each side (controller default: the
@@ -68,7 +76,8 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
     (the law re-evaluated at every integrator stage, the paper's continuous-time Simulink
     set-up; rk4 only, no delay). start_tolerance / on_start_error: the controller's check of
     the trajectory's first point (default: none). A divergence ends the run early and is
-    returned, not raised.
+    returned, not raised. engine: ``compiled`` (default; with ``dop853``, which only the
+    Python loop has, the Python loop runs) or ``python``, the reference.
     """
     controller_robot = plant_robot if controller_robot is None else controller_robot
     n = plant_robot.n
@@ -89,9 +98,16 @@ def run_closed_loop(plant_robot, controller_robot=None, *, law: str = "ctc", kp=
         raise ValueError(f"hold: expected 'zoh' or 'continuous', got {hold!r}")
     if hold == "continuous" and (command_delay or integrator != "rk4"):
         raise ValueError("hold: 'continuous' needs integrator 'rk4' and command_delay 0")
-    law_of_state = (lambda s, q, qd: controller.update(s, q, qd).tau)
-
+    if engine not in ENGINES:
+        raise ValueError(f"engine: expected one of {list(ENGINES)}, got {engine!r}")
     steps = int(round(duration * rate_hz))
+    if engine == "compiled" and integrator == "rk4":
+        t, rows, q_final, qd_final, divergence = compiled.run_loop(
+            plant, controller, steps, command_delay=command_delay, hold=hold,
+            controller_knows_wrench=controller_knows_wrench)
+        return LoopResult(t, *rows, q_final=q_final, qd_final=qd_final, divergence=divergence)
+
+    law_of_state = (lambda s, q, qd: controller.update(s, q, qd).tau)
     t = np.empty(steps)
     rows = {key: np.empty((steps, n)) for key in
             ("q", "qd", "tau_applied", "tau_command", "q_d", "qd_d", "qdd_d")}

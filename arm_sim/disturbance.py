@@ -83,6 +83,24 @@ class Disturbance:
             return self.magnitude * math.sin(2.0 * math.pi * self.frequency * (t - self.start))
         return self.magnitude * self._rng.standard_normal(self.n)
 
+    def torques(self, times) -> np.ndarray:
+        """d(t) at each of ``times`` (K,) s, taken in order: (K, n) N m, the values K calls of
+        ``torque`` return, and for ``noise`` the same draws (the generator advances alike)."""
+        times = np.asarray(times, dtype=float)
+        out = np.zeros((times.size, self.n))
+        if self.kind == "none":
+            return out
+        on = times >= self.start
+        if self.kind == "step":
+            out[on] = self.magnitude
+        elif self.kind == "sine":
+            phase = [math.sin(2.0 * math.pi * self.frequency * (t - self.start))
+                     for t in times[on]]  # math.sin, as torque(): numpy's sin may differ by 1 ulp
+            out[on] = self.magnitude * np.asarray(phase)[:, None]
+        else:
+            out[on] = self.magnitude * self._rng.standard_normal((int(on.sum()), self.n))
+        return out
+
 
 @dataclass(eq=False)
 class FlangeWrench:

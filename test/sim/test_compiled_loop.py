@@ -1,0 +1,215 @@
+"""The compiled closed loop (arm_sim.compiled) against the Python loop it replaces
+(arm_motion.inproc, engine="python"), the readable reference: every feature, to 1e-12.
+
+The reference is the loop through the Plant and Controller objects, each of which the other
+test folders hold against physics (closed-form CTC error dynamics, static balances, energy,
+DOP853); here the compiled loop must reproduce it state by state and torque by torque.
+"""
+import numpy as np
+import pytest
+
+from arm_control.reference import JointTrajectory
+from arm_model import Robot, config_file, fast
+from arm_model.description import read_yaml
+from arm_motion.inproc import run_closed_loop
+from arm_motion.metrics import cartesian_errors
+from arm_sim import compiled
+from arm_sim.disturbance import Disturbance, FlangeWrench
+from arm_sim.plant import PlantDivergence, seconds, step_time_ns
+
+TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
+Q0 = np.array([0.1, -0.2, 0.3, 0.0, 0.2, -0.1])
+FIELDS = ("t", "q", "qd", "tau_applied", "tau_command", "q_d", "qd_d", "qdd_d", "q_final",
+          "qd_final")
+
+
+def _robot(effort=None, mass_factor=1.0, friction=False):
+    data = read_yaml(config_file("robot_friction.yaml" if friction else "robot.yaml"))
+    for joint in data["joints"]:
+        joint["link"]["mass"] = joint["link"]["mass"] * mass_factor
+        if effort is not None:
+            joint["limits"]["effort"] = effort
+    return Robot.from_dict(data)
+
+
+def _smooth(names):
+    times = np.linspace(0.0, 0.6, 7)
+    phase = np.arange(6)
+    positions = np.array([Q0 + 0.3 * np.sin(2.0 * t + phase) - 0.3 * np.sin(phase)
+                          for t in times])
+    velocities = np.array([0.6 * np.cos(2.0 * t + phase) for t in times])
+    accelerations = np.array([-1.2 * np.sin(2.0 * t + phase) for t in times])
+    return JointTrajectory(names, times, positions, velocities, accelerations)
+
+
+def _step(names):
+    return JointTrajectory(names, [0.0], [TARGET])
+
+
+ROBOT = _robot()
+NAMES = ROBOT.joint_names
+
+# name -> keyword arguments of run_closed_loop (besides the robot); each one feature
+CASES = {
+    "ctc step": dict(trajectory=_step(NAMES)),
+    "pdg step": dict(law="pdg", trajectory=_step(NAMES)),
+    "pdg without gravity": dict(law="pdg", gravity=False, trajectory=_step(NAMES)),
+    "ctc smooth path, started late": dict(trajectory=_smooth(NAMES), trajectory_start=0.05),
+    "hold the first position (no trajectory)": dict(law="pdg"),
+    "per-joint gains": dict(trajectory=_step(NAMES), kp=np.linspace(400.0, 1600.0, 6),
+                            kv=np.linspace(40.0, 80.0, 6)),
+    "saturation": dict(plant_robot=_robot(effort=8.0), trajectory=_step(NAMES)),
+    "saturation, pdg": dict(plant_robot=_robot(effort=8.0), law="pdg",
+                            trajectory=_step(NAMES)),
+    "friction": dict(plant_robot=_robot(friction=True), trajectory=_smooth(NAMES)),
+    "wrong controller model": dict(controller_robot=_robot(mass_factor=1.3),
+                                   trajectory=_smooth(NAMES)),
+    "disturbance step": dict(trajectory=_step(NAMES), disturbance=Disturbance(
+        "step", np.linspace(-2.0, 2.0, 6), start=0.1)),
+    "disturbance sine": dict(trajectory=_smooth(NAMES), disturbance=Disturbance(
+        "sine", np.full(6, 1.5), start=0.05, frequency=7.0)),
+    "disturbance noise": dict(trajectory=_smooth(NAMES), disturbance=Disturbance(
+        "noise", np.full(6, 0.8), start=0.02, seed=7)),
+    "disturbance noise, pdg": dict(law="pdg", trajectory=_step(NAMES), disturbance=Disturbance(
+        "noise", np.linspace(0.1, 1.0, 6), seed=3)),
+    "wrench unknown to the controller": dict(trajectory=_smooth(NAMES), wrench=FlangeWrench(
+        [0.0, 0.0, 19.62, 0.3, 0.0, -0.2], start=0.1, stop=0.4)),
+    "wrench known to the controller": dict(
+        trajectory=_smooth(NAMES), controller_knows_wrench=True,
+        wrench=FlangeWrench([5.0, -3.0, 19.62, 0.3, 0.1, -0.2], start=0.1)),
+    "command delay": dict(trajectory=_step(NAMES), command_delay=1),
+    "command delay, pdg": dict(law="pdg", trajectory=_step(NAMES), command_delay=1),
+    "substeps": dict(trajectory=_smooth(NAMES), substeps=3),
+    "slow rate": dict(trajectory=_smooth(NAMES), rate_hz=250.0),
+    "odd rate": dict(trajectory=_smooth(NAMES), rate_hz=333.0),
+    "initial velocities": dict(trajectory=_step(NAMES), initial_velocities=np.full(6, 0.3)),
+    "hold continuous": dict(trajectory=_smooth(NAMES), hold="continuous"),
+    "hold continuous, pdg, disturbed, known wrench, substeps": dict(
+        law="pdg", trajectory=_smooth(NAMES), hold="continuous", substeps=2,
+        disturbance=Disturbance("noise", np.full(6, 0.5), seed=11),
+        wrench=FlangeWrench([0.0, 0.0, 9.81, 0.0, 0.0, 0.0]), controller_knows_wrench=True),
+    "hold continuous, saturated": dict(plant_robot=_robot(effort=8.0), hold="continuous",
+                                       trajectory=_step(NAMES)),
+}
+
+
+def _run(engine, case, duration=0.7):
+    arguments = dict(CASES[case])
+    plant = arguments.pop("plant_robot", ROBOT)
+    controller = arguments.pop("controller_robot", None)
+    for key in ("disturbance",):  # each engine gets its own generator, seeded alike
+        if key in arguments:
+            d = arguments[key]
+            arguments[key] = Disturbance(d.kind, d.magnitude, d.start, d.frequency, d.seed)
+    arguments.setdefault("initial_positions", Q0)
+    return run_closed_loop(plant, controller, duration=duration, engine=engine, **arguments)
+
+
+def _assert_equal(fast_run, reference):
+    for name in FIELDS:
+        a, b = getattr(fast_run, name), getattr(reference, name)
+        assert a.shape == b.shape, name
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_compiled_loop_equals_the_python_loop(case):
+    reference = _run("python", case)
+    fast_run = _run("compiled", case)
+    assert reference.divergence is None and fast_run.divergence is None
+    assert len(reference.t) == int(round(0.7 * CASES[case].get("rate_hz", 1000.0)))
+    _assert_equal(fast_run, reference)
+    # the run must be one where the feature acts: the arm moves and the torques are not zero
+    assert np.max(np.abs(reference.tau_applied)) > 0.1
+
+
+def test_saturation_is_reached_in_its_case():
+    run = _run("compiled", "saturation")
+    assert np.max(np.abs(run.tau_applied)) == pytest.approx(8.0, abs=1e-12)
+
+
+def test_noise_generator_advances_as_the_python_loop_advances_it():
+    """Both engines draw from the Disturbance the caller passed, one draw per step."""
+    used = {}
+    for engine in ("python", "compiled"):
+        d = Disturbance("noise", np.full(6, 0.5), seed=21)
+        run_closed_loop(ROBOT, trajectory=_step(NAMES), duration=0.1, disturbance=d,
+                        initial_positions=Q0, engine=engine)
+        used[engine] = d.torque(1.0)
+    np.testing.assert_array_equal(used["compiled"], used["python"])
+
+
+def _diverging(engine, **extra):
+    """PD+G with Kv T / B_ii far beyond 2 at 100 Hz: the sampled loop blows up."""
+    d = Disturbance("noise", np.full(6, 0.5), seed=5)
+    return run_closed_loop(ROBOT, law="pdg", kp=np.full(6, 900.0), kv=np.full(6, 600.0),
+                           trajectory=_step(NAMES), rate_hz=100.0, duration=5.0,
+                           initial_positions=Q0, disturbance=d, engine=engine, **extra)
+
+
+@pytest.mark.parametrize("extra", [{}, {"command_delay": 1}], ids=["lockstep", "delay"])
+def test_divergence_ends_both_loops_at_the_same_step_with_the_same_error(extra):
+    reference = _diverging("python", **extra)
+    fast_run = _diverging("compiled", **extra)
+    assert isinstance(reference.divergence, PlantDivergence)
+    assert isinstance(fast_run.divergence, PlantDivergence)
+    assert str(fast_run.divergence) == str(reference.divergence)
+    assert (fast_run.divergence.t, fast_run.divergence.joint) == (reference.divergence.t,
+                                                                   reference.divergence.joint)
+    assert len(reference.t) < 500  # it did end early
+    _assert_equal(fast_run, reference)
+
+
+def test_non_finite_state_divergence_has_the_same_message():
+    """Velocities so large the first step overflows: 'state is not finite' from both."""
+    messages = []
+    for engine in ("python", "compiled"):
+        run = run_closed_loop(ROBOT, law="pdg", kp=np.full(6, 1e300), kv=np.zeros(6),
+                              trajectory=_step(NAMES), duration=0.01, initial_positions=Q0,
+                              engine=engine)
+        messages.append(str(run.divergence))
+        assert len(run.t) == 1
+    assert messages[0] == messages[1]
+    assert "not finite" in messages[0]
+
+
+def test_step_times_are_the_nodes_integer_nanosecond_clock():
+    for rate in (1000.0, 333.0, 250.0, 7.0):
+        expected = [seconds(step_time_ns(k, rate)) for k in range(5000)]
+        np.testing.assert_array_equal(compiled.step_times(5000, rate), expected)
+
+
+def test_disturbance_sequence_equals_calls_of_torque():
+    times = compiled.step_times(300, 1000.0)
+    for kind, extra in (("step", {}), ("sine", {"frequency": 3.0}), ("noise", {"seed": 4})):
+        one = Disturbance(kind, np.linspace(0.5, 1.0, 6), start=0.1, **extra)
+        other = Disturbance(kind, np.linspace(0.5, 1.0, 6), start=0.1, **extra)
+        np.testing.assert_array_equal(one.torques(times), [other.torque(t) for t in times])
+
+
+def test_allocation_free_dynamics_equal_the_allocating_ones(rng):
+    params = fast.unpack(ROBOT.packed_model)
+    data = fast.make_data(6)
+    out = np.empty(6)
+    for _ in range(50):
+        q, qd, x, w = rng.normal(size=6), rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)
+        fast.forward_dynamics_into(params, q, qd, x, w, data, out)
+        np.testing.assert_array_equal(out, ROBOT.forward_dynamics(q, qd, x, w))
+        # and the dynamics themselves: B qdd + N = tau
+        np.testing.assert_allclose(ROBOT.inverse_dynamics(q, qd, out, w), x, atol=1e-10)
+        fast.inverse_dynamics_into(params, q, qd, x, w, data, out)
+        np.testing.assert_array_equal(out, ROBOT.inverse_dynamics(q, qd, x, w))
+
+
+def test_flange_errors_equal_the_metrics(rng):
+    q = rng.normal(size=(40, 6))
+    q_d = q + 1e-3 * rng.normal(size=(40, 6))
+    position, orientation = compiled.flange_errors(ROBOT.packed_model, q, q_d)
+    expected_position, expected_orientation = cartesian_errors(ROBOT, q, q_d)
+    np.testing.assert_allclose(position, expected_position, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(orientation, expected_orientation, rtol=1e-12, atol=1e-15)
+
+
+def test_unknown_engine_is_refused():
+    with pytest.raises(ValueError, match="engine: expected one of"):
+        run_closed_loop(ROBOT, duration=0.01, engine="fortran")
