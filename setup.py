@@ -19,10 +19,10 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
-                      "tqdm"],
+                      "tqdm", "dask[distributed]", "pyarrow"],
     extras_require={
         "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions"],
-        "bench": ["pin"],
+        "bench": ["pin", "mujoco"],
     },
     zip_safe=True,
     maintainer="arm_motion maintainers",

@@ -1,0 +1,196 @@
+"""Speed of the in-process loop and of sweeps, each against a peer measured in the same run.
+
+    .venv/bin/python -m pip install -e '.[bench]'     (pin, mujoco)
+    .venv/bin/python bench/sweep.py [--seconds S] [--runs N] [--skip-sweep]
+
+1. Steps/s of one pick-and-place run, CTC + RK4 at 1 kHz, on one core: the compiled loop
+   (``run_closed_loop``'s default engine), the Python reference loop (engine="python"), and
+   MuJoCo on the same arm (the URDF of ``arm_motion.urdf.robot_urdf``, rotor inertia as
+   armature, RK4 at 1 ms, PD + bias torque computed in Python each step).
+2. Forward dynamics per call: ours inside the compiled loop (``fast.forward_dynamics_into``),
+   ours from Python (``Robot.forward_dynamics``), Pinocchio's ``aba`` from Python.
+3. Sweep runs/s: serially and on a LocalCluster of 2 worker processes, and the per-task
+   overhead of the Dask engine.
+
+Every figure is printed with the load average: the machine is shared.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from arm_model import Robot, fast  # noqa: E402
+from arm_motion.inproc import run_closed_loop  # noqa: E402
+
+
+def load() -> str:
+    return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def pick_place(robot):
+    from arm_planner.planner import make_plan
+    from arm_planner.scenario import load_scenario, resolve
+    scenario = load_scenario(resolve("pick_place"), robot)
+    return scenario, make_plan(scenario, robot, "clamped", 20)
+
+
+def steps_per_second(fn, repeat: int) -> float:
+    """Best of ``repeat`` (the least disturbed by other processes): fn() -> steps."""
+    best = 0.0
+    for _ in range(repeat):
+        start = time.perf_counter()
+        steps = fn()
+        best = max(best, steps / (time.perf_counter() - start))
+    return best
+
+
+def mujoco_loop(robot, scenario, plan, seconds: float):
+    import mujoco
+
+    from arm_motion.urdf import robot_urdf
+    model = mujoco.MjModel.from_xml_string(robot_urdf(robot))
+    model.opt.timestep = 0.001
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    model.dof_armature[:] = [j.motor.gear_ratio ** 2 * j.motor.rotor_inertia for j in robot.joints]
+    data = mujoco.MjData(model)
+    kp, kv = np.full(robot.n, 900.0), np.full(robot.n, 60.0)
+    trajectory = plan.trajectory
+    steps = int(round(seconds * 1000.0))
+
+    def run():
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = scenario.initial_positions
+        for k in range(steps):
+            q_d, qd_d, _ = trajectory.sample(k * 0.001)
+            data.qfrc_applied[:] = (kp * (q_d - data.qpos) + kv * (qd_d - data.qvel)
+                                    + data.qfrc_bias)
+            mujoco.mj_step(model, data)
+        return steps
+
+    mujoco.mj_forward(model, data)
+    return run
+
+
+def bench_loop(args) -> None:
+    robot = Robot.default()
+    scenario, plan = pick_place(robot)
+    duration = args.seconds
+
+    def ours(engine, seconds):
+        def run():
+            result = run_closed_loop(robot, law="ctc", trajectory=plan.trajectory,
+                                     duration=seconds, initial_positions=scenario.initial_positions,
+                                     engine=engine)
+            return len(result.t)
+        return run
+
+    ours("compiled", 0.01)()  # compile (or load the cache)
+    print(f"1. one run, pick-and-place, CTC + RK4 at 1 kHz ({load()})")
+    rates = {"compiled loop": steps_per_second(ours("compiled", duration), args.repeat),
+             "Python loop (reference)": steps_per_second(ours("python", min(duration, 1.0)),
+                                                         args.repeat)}
+    try:
+        rates["MuJoCo, RK4, PD + bias from Python"] = steps_per_second(
+            mujoco_loop(robot, scenario, plan, min(duration, 2.0)), args.repeat)
+    except ImportError:
+        print("   (mujoco not installed: pip install -e '.[bench]')")
+    compiled = rates["compiled loop"]
+    for name, rate in rates.items():
+        print(f"   {name:40s} {rate:10,.0f} steps/s   compiled / this = {compiled / rate:5.2f}")
+    print(f"   targets: >= 100,000 steps/s (stage 2: 150,000): "
+          f"{'met' if compiled >= 100_000 else 'missed'} / "
+          f"{'met' if compiled >= 150_000 else 'missed'}   ({load()})")
+
+
+def bench_forward_dynamics(args) -> None:
+    from numba import njit
+
+    @njit(cache=False)
+    def into_loop(model, q, qd, tau, wrench, count):
+        data = fast.make_data(q.shape[0])
+        out = np.empty(q.shape[0])
+        total = 0.0
+        for _ in range(count):
+            q[0] += 1e-12  # a new state each call
+            fast.forward_dynamics_into(model, q, qd, tau, wrench, data, out)
+            total += out[0]
+        return total
+
+    robot = Robot.default()
+    rng = np.random.default_rng(0)
+    q, qd = rng.uniform(-2, 2, 6), rng.normal(size=6)
+    tau = robot.inverse_dynamics(q, qd, rng.normal(size=6))
+    model = fast.unpack(robot.packed_model)
+    wrench = np.zeros(6)
+    into_loop(model, q.copy(), qd, tau, wrench, 10)
+    samples = []
+    for _ in range(args.repeat * 5):
+        start = time.perf_counter()
+        into_loop(model, q.copy(), qd, tau, wrench, 20000)
+        samples.append((time.perf_counter() - start) / 20000 * 1e6)
+    figures = {"ours, in the compiled loop (forward_dynamics_into)": min(samples)}
+
+    def per_call(fn):
+        fn()
+        best = np.inf
+        for _ in range(args.repeat * 20):
+            start = time.perf_counter()
+            for _ in range(200):
+                fn()
+            best = min(best, (time.perf_counter() - start) / 200 * 1e6)
+        return best
+
+    figures["ours, from Python (Robot.forward_dynamics)"] = per_call(
+        lambda: robot.forward_dynamics(q, qd, tau))
+    try:
+        from model import pinocchio_model
+        pin_model, pin = pinocchio_model(robot)
+        pin_data = pin_model.createData()
+        aba = per_call(lambda: pin.aba(pin_model, pin_data, q, qd, tau))
+        check = pin.aba(pin_model, pin_data, q, qd, tau)
+        figures["Pinocchio aba, from Python"] = aba
+    except ImportError:
+        aba = None
+        print("   (pin not installed: pip install -e '.[bench]')")
+    print(f"2. forward dynamics, best us per call ({load()})")
+    for name, us in figures.items():
+        ratio = f"   / aba = {us / aba:4.2f}" if aba else ""
+        print(f"   {name:52s} {us:6.2f} us{ratio}")
+    if aba:
+        inside = figures["ours, in the compiled loop (forward_dynamics_into)"]
+        print(f"   target within 1.5x of aba: {'met' if inside <= 1.5 * aba else 'missed'} "
+              f"in the loop ({inside / aba:.2f}x); from Python "
+              f"{figures['ours, from Python (Robot.forward_dynamics)'] / aba:.2f}x. "
+              f"(aba's armature is diagonal; ours has the rotors' full coupling: "
+              f"|qdd - aba| = {np.max(np.abs(robot.forward_dynamics(q, qd, tau) - check)):.2g})")
+
+
+def bench_sweep(args) -> None:
+    print("3. sweeps: not yet")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=5.7,
+                        help="sim seconds of the loop runs (default: the scenario's 5.7)")
+    parser.add_argument("--repeat", type=int, default=3, help="repetitions (best is kept)")
+    parser.add_argument("--runs", type=int, default=64, help="runs of the sweep bench")
+    parser.add_argument("--skip-sweep", action="store_true", help="only parts 1 and 2")
+    args = parser.parse_args()
+    print(f"cores: {os.cpu_count()}, {load()}")
+    bench_loop(args)
+    bench_forward_dynamics(args)
+    if not args.skip_sweep:
+        bench_sweep(args)
+
+
+if __name__ == "__main__":
+    main()
