@@ -70,6 +70,26 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from arm_motion import sweep
+    if args.target[0] == "report" and len(args.target) == 2:
+        for path in sweep.report(args.target[1]):
+            print(path)
+        return 0
+    if len(args.target) != 1:
+        raise ValueError("sweep: expected SPEC.yaml --out DIR, or report DIR")
+    if not args.out:
+        raise ValueError("sweep: --out DIR: expected the output directory")
+    if args.workers is not None and args.workers < 0:
+        raise ValueError(f"sweep: --workers: expected an integer >= 0, got {args.workers}")
+    summary = sweep.sweep(args.target[0], args.out, scheduler=args.scheduler,
+                          workers=args.workers, resume=args.resume, progress=not args.quiet)
+    print(f"{summary.done} runs done ({summary.skipped} already there), {summary.diverged} "
+          f"diverged, {summary.failed} failed, in {summary.tasks} tasks: "
+          f"{summary.out / sweep.RESULTS}")
+    return 0
+
+
 def _robot(path):
     from arm_model import Robot
     return Robot.from_yaml(path) if path else Robot.default()
@@ -130,6 +150,22 @@ def parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--no-plots", action="store_true", help="skip plots")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bars")
     cmp_.set_defaults(func=_cmd_compare)
+
+    swp = sub.add_parser("sweep", help="many in-process runs from a spec, on Dask; or: sweep "
+                                       "report DIR",
+                         description="arm-motion sweep SPEC.yaml --out DIR runs every run of the "
+                                     "spec (see arm_motion/sweep.py); arm-motion sweep report DIR "
+                                     "plots a sweep's table.")
+    swp.add_argument("target", nargs="+", metavar="SPEC.yaml | report DIR")
+    swp.add_argument("--out", metavar="DIR", help="output directory (results.parquet, spec.yaml)")
+    swp.add_argument("--scheduler", metavar="ADDRESS",
+                     help="a running Dask scheduler, tcp://HOST:PORT (default: a LocalCluster "
+                          "on 127.0.0.1)")
+    swp.add_argument("--workers", type=int, metavar="N",
+                     help="local worker processes (default: one per core; 0: serially, no Dask)")
+    swp.add_argument("--resume", action="store_true", help="skip the runs already in DIR")
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    swp.set_defaults(func=_cmd_sweep)
 
     fk = sub.add_parser("fk", help="forward kinematics of joint angles (degrees)")
     fk.add_argument("q", nargs="+", type=float, metavar="Q", help="joint angles, deg")

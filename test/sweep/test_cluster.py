@@ -1,0 +1,117 @@
+"""A sweep through --scheduler on a real Dask cluster: `dask scheduler` and two `dask worker`
+processes on 127.0.0.1, one of them killed mid-sweep. Every run must appear exactly once, and
+the rows must equal a serial run's bit for bit. Every process is ended by PID."""
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sweeptools import rows_of, write_spec
+
+from arm_motion import sweep as sweeps
+
+BIN = Path(sys.executable).parent
+# substeps make each run ~0.1 s, so the sweep outlasts the kill by seconds
+SPEC = {"base": {"scenario": "step", "law": "ctc", "duration": 0.6, "substeps": 8},
+        "grid": {"law": ["ctc", "pdg"], "kv": [40.0, 60.0, 80.0], "rate_hz": [500.0, 1000.0]},
+        "sample": {"method": "lhs", "n": 2, "seed": 5, "ranges": {"mass_scale": [0.9, 1.1]}}}
+RUNS = 2 * 3 * 2 * 2
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _end(process: subprocess.Popen) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL, each with a timeout; by PID only."""
+    for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if process.poll() is not None:
+            return
+        process.send_signal(sig)
+        try:
+            process.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """(scheduler address, [worker processes]); all ended by PID afterwards."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    info = tmp_path / "scheduler.json"
+    logs = tmp_path / "dask-logs"
+    logs.mkdir()
+    started = []
+
+    def start(name, args):
+        log = open(logs / f"{name}.log", "w")
+        process = subprocess.Popen([str(BIN / "dask"), *args], stdout=log,
+                                   stderr=subprocess.STDOUT, start_new_session=True)
+        started.append(process)
+        return process
+
+    try:
+        start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", str(port),
+                            "--no-dashboard", "--scheduler-file", str(info)])
+        deadline = time.monotonic() + 60.0
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert info.exists(), (logs / "scheduler.log").read_text()
+        assert json.loads(info.read_text())["address"] == address
+        workers = [start(f"worker{i}", ["worker", address, "--host", "127.0.0.1",
+                                        "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                        "--name", f"w{i}"]) for i in range(2)]
+        from dask.distributed import Client
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+            for worker in client.scheduler_info()["workers"]:
+                assert worker.startswith("tcp://127.0.0.1:")
+        yield address, workers
+    finally:
+        for process in reversed(started):
+            _end(process)
+
+
+def test_sweep_through_a_scheduler_survives_a_killed_worker_and_equals_serial(tmp_path,
+                                                                              cluster):
+    address, workers = cluster
+    path = write_spec(tmp_path / "spec.yaml", SPEC)
+    out = tmp_path / "through-scheduler"
+    sweep = subprocess.Popen([str(BIN / "arm-motion"), "sweep", str(path), "--out", str(out),
+                              "--scheduler", address, "--quiet"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (out / "results.parquet").exists() and time.monotonic() < deadline:
+            assert sweep.poll() is None, sweep.communicate()
+            time.sleep(0.02)
+        # kill a worker that is running a task of the sweep: Dask must run that task again
+        from dask.distributed import Client
+        with Client(address, timeout="30s") as client:
+            busy = []
+            while not busy and time.monotonic() < deadline:
+                names = {a: w["name"] for a, w in client.scheduler_info()["workers"].items()}
+                busy = [names[a] for a, keys in client.processing().items()
+                        if any(str(k).startswith("arm-motion-sweep-") for k in keys)]
+                time.sleep(0.01)
+            assert busy and sweep.poll() is None, "the sweep ended before a kill"
+            victim = workers[int(busy[0][1:])]
+            os.kill(victim.pid, signal.SIGKILL)
+            victim.wait(timeout=10)
+        stdout, stderr = sweep.communicate(timeout=300)
+    finally:
+        _end(sweep)
+    assert sweep.returncode == 0, stderr
+    assert f"{RUNS} runs done (0 already there)" in stdout
+    through = rows_of(out)  # asserts every run_index at most once
+    assert sorted(through) == list(range(RUNS))
+    sweeps.sweep(path, tmp_path / "serial", workers=0, progress=False)
+    assert through == rows_of(tmp_path / "serial")

@@ -1,0 +1,218 @@
+"""arm-motion sweep: the spec, the rows, serially and on a LocalCluster, Ctrl-C and --resume.
+
+Truth: a row's figures are recomputed here from a run built by hand (the controller's model
+scaled in its YAML, the payload as the flange wrench, the Python reference loop); the rows of
+a LocalCluster and of a resumed sweep must equal the serial rows bit for bit.
+"""
+import copy
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sweeptools import rows_of, write_spec
+
+from arm_model import Robot, config_file
+from arm_model.description import read_yaml
+from arm_motion import cli
+from arm_motion import sweep as sweeps
+from arm_motion.inproc import run_closed_loop
+from arm_planner.planner import make_plan
+from arm_planner.scenario import load_scenario, resolve
+from arm_sim.disturbance import FlangeWrench
+
+ARM_MOTION = str(Path(sys.executable).with_name("arm-motion"))
+SMALL = {"base": {"scenario": "step", "law": "pdg", "duration": 0.3},
+         "grid": {"kv": [30.0, 60.0], "rate_hz": [500.0, 1000.0]},
+         "sample": {"method": "sobol", "n": 2, "seed": 3,
+                    "ranges": {"mass_scale": [0.8, 1.2], "payload_kg": [0.0, 1.5]}}}
+
+
+def _main(capsys, *args):
+    code = cli.main(list(args))
+    return code, capsys.readouterr()
+
+
+@pytest.mark.parametrize("change, key", [
+    (lambda s: s["grid"].update(stiffness=[1.0]), "grid.stiffness"),
+    (lambda s: s["grid"].update(kv=[[60.0, 60.0, 60.0]]), "grid.kv[0]"),
+    (lambda s: s["grid"].update(rate_hz=[-250.0]), "grid.rate_hz[0]"),
+    (lambda s: s["grid"].update(kv=[]), "grid.kv"),
+    (lambda s: s["base"].update(law="lqr"), "base.law"),
+    (lambda s: s["grid"].update(law=["ctc", "mpc"]), "grid.law[1]"),
+    (lambda s: s["sample"]["ranges"].update(payload_kg=[2.0, 1.0]), "sample.ranges.payload_kg"),
+    (lambda s: s["sample"].update(method="random"), "sample.method"),
+    (lambda s: s["base"].update(wn=30.0), "wn"),
+    (lambda s: s.update(axes={}), "axes"),
+], ids=["unknown axis", "wrong length", "negative rate", "empty list", "unknown law",
+        "unknown law in grid", "empty range", "unknown method", "kp and wn", "unknown section"])
+def test_a_bad_spec_is_one_line_naming_the_key_and_exit_2(tmp_path, capsys, change, key):
+    spec = copy.deepcopy(SMALL)
+    spec["base"]["kp"] = 900.0
+    change(spec)
+    path = write_spec(tmp_path / "bad.yaml", spec)
+    code, out = _main(capsys, "sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "0")
+    assert code == 2
+    lines = out.err.strip().splitlines()
+    assert len(lines) == 1, out.err
+    assert f"{path}: {key}: expected" in lines[0]
+    assert not (tmp_path / "out" / "results.parquet").exists()
+
+
+def test_bad_spec_exit_code_from_the_installed_command(tmp_path):
+    spec = copy.deepcopy(SMALL)
+    spec["grid"]["rate_hz"] = [-1.0]
+    path = write_spec(tmp_path / "bad.yaml", spec)
+    done = subprocess.run([ARM_MOTION, "sweep", str(path), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip() == (f"arm-motion: error: {path}: grid.rate_hz[0]: expected a "
+                                   f"number > 0, got -1.0")
+
+
+def test_expansion_is_the_grid_product_crossed_with_the_sample(tmp_path):
+    spec = sweeps.load_spec(write_spec(tmp_path / "s.yaml", SMALL))
+    runs = spec.runs()
+    assert len(runs) == 2 * 2 * 2
+    assert spec.axes == ["kv", "rate_hz", "mass_scale", "payload_kg"]
+    assert [(r["kv"], r["rate_hz"]) for r in runs[::2]] == [(30.0, 500.0), (30.0, 1000.0),
+                                                            (60.0, 500.0), (60.0, 1000.0)]
+    drawn = {(r["mass_scale"], r["payload_kg"]) for r in runs}
+    assert len(drawn) == 2  # the same two points for every grid point
+    for mass, payload in drawn:
+        assert 0.8 <= mass <= 1.2 and 0.0 <= payload <= 1.5
+    assert len({sweeps.run_key(r) for r in runs}) == len(runs)
+    again = sweeps.load_spec(write_spec(tmp_path / "t.yaml", SMALL)).runs()
+    assert [sweeps.run_key(r) for r in again] == [sweeps.run_key(r) for r in runs]
+
+
+def test_natural_frequency_and_damping_give_the_ctc_gains():
+    run = sweeps.resolve({"wn": 20.0, "zeta": 0.7})
+    kp, kv = sweeps.gains_of(run, 6)
+    np.testing.assert_array_equal(kp, np.full(6, 400.0))
+    np.testing.assert_allclose(kv, np.full(6, 28.0), rtol=1e-15)
+
+
+def test_a_row_is_the_run_it_names(tmp_path):
+    """The controller's model scaled in its YAML, the payload a wrench it is not told of,
+    the figures recomputed from the Python reference loop."""
+    spec = {"base": {"scenario": "pick_place", "law": "ctc", "duration": 0.8,
+                     "rate_hz": 500.0},
+            "grid": {"mass_scale": [1.25], "payload_kg": [1.5]}}
+    out = tmp_path / "out"
+    summary = sweeps.sweep(write_spec(tmp_path / "s.yaml", spec), out, workers=0,
+                           progress=False)
+    assert (summary.done, summary.diverged, summary.failed) == (1, 0, 0)
+    row = sweeps.read_results(out).to_pylist()[0]
+    plant = Robot.default()
+    data = read_yaml(config_file("robot.yaml"))
+    for joint in data["joints"]:
+        joint["link"]["mass"] *= 1.25
+        joint["link"]["inertia"] = [1.25 * x for x in joint["link"]["inertia"]]
+    controller = Robot.from_dict(data)
+    scenario = load_scenario(resolve("pick_place"), controller)
+    plan = make_plan(scenario, controller, "clamped", 10)
+    truth = run_closed_loop(plant, controller, law="ctc", trajectory=plan.trajectory,
+                            rate_hz=500.0, duration=0.8 + 1 / 500.0,
+                            initial_positions=scenario.initial_positions,
+                            wrench=FlangeWrench([0, 0, 1.5 * 9.81, 0, 0, 0]), engine="python")
+    error = np.degrees(truth.q_d - truth.q)
+    assert row["steps"] == len(truth.t) == 401
+    assert row["mass_scale"] == 1.25 and row["payload_kg"] == 1.5
+    for i, name in enumerate(plant.joint_names):
+        assert row[f"rms_deg_{name}"] == pytest.approx(np.sqrt(np.mean(error[:, i] ** 2)),
+                                                       rel=1e-9)
+        assert row[f"max_deg_{name}"] == pytest.approx(np.max(np.abs(error[:, i])), rel=1e-9)
+        assert row[f"final_deg_{name}"] == pytest.approx(error[-1, i], rel=1e-6, abs=1e-12)
+        assert row[f"max_torque_{name}"] == pytest.approx(
+            np.max(np.abs(truth.tau_applied[:, i])), rel=1e-9)
+    # the unknown payload does cost tracking: more than the same model error without it
+    assert row["rms_deg_joint2"] > 1e-3
+    position = [np.linalg.norm(plant.fkine(a)[:3, 3] - plant.fkine(b)[:3, 3])
+                for a, b in zip(truth.q, truth.q_d)]
+    assert row["flange_position_max_m"] == pytest.approx(max(position), rel=1e-9)
+    assert row["error"] == "" and not row["diverged"]
+    assert (out / "spec.yaml").read_text() == (tmp_path / "s.yaml").read_text()
+
+
+def test_diverging_and_raising_runs_are_rows_with_their_reason(tmp_path):
+    spec = {"base": {"scenario": "pick_place", "law": "pdg", "duration": 0.5, "rate_hz": 100.0,
+                     "disturbance_magnitude": 0.5},
+            "grid": {"kv": [10.0, 400.0], "disturbance": ["none", "sine"]}}
+    out = tmp_path / "out"
+    summary = sweeps.sweep(write_spec(tmp_path / "s.yaml", spec), out, workers=0,
+                           progress=False)
+    rows = {row["run_index"]: row for row in sweeps.read_results(out).to_pylist()}
+    assert sorted(rows) == [0, 1, 2, 3]
+    assert (summary.diverged, summary.failed) == (1, 2)
+    # kv 400 at 100 Hz: Kv T / B_ii = 40 on the wrist, far past 2
+    diverged = rows[2]
+    assert diverged["diverged"] and diverged["error"].startswith("plant diverged at t = ")
+    assert 0.0 < diverged["diverged_at_s"] < 0.5 and 0 < diverged["steps"] < 51
+    # a sine of frequency 0 is refused by the disturbance itself, inside the run
+    for index in (1, 3):
+        assert rows[index]["error"] == ("InputError: disturbance_frequency: expected a "
+                                        "frequency > 0 Hz for a sine disturbance, got 0.0")
+        assert rows[index]["steps"] == 0 and not rows[index]["diverged"]
+    assert rows[0]["error"] == "" and rows[0]["steps"] == 51
+
+
+def test_local_cluster_rows_equal_serial_rows_bit_for_bit(tmp_path):
+    path = write_spec(tmp_path / "s.yaml", SMALL)
+    sweeps.sweep(path, tmp_path / "serial", workers=0, progress=False)
+    sweeps.sweep(path, tmp_path / "cluster", workers=2, progress=False)
+    serial, cluster = rows_of(tmp_path / "serial"), rows_of(tmp_path / "cluster")
+    assert sorted(serial) == list(range(8))
+    assert cluster == serial
+
+
+def test_an_existing_table_needs_resume(tmp_path, capsys):
+    path = write_spec(tmp_path / "s.yaml", SMALL)
+    out = tmp_path / "out"
+    sweeps.sweep(path, out, workers=0, progress=False)
+    code, text = _main(capsys, "sweep", str(path), "--out", str(out), "--workers", "0")
+    assert code == 2 and "results.parquet: exists already: pass --resume" in text.err
+    code, text = _main(capsys, "sweep", str(path), "--out", str(out), "--workers", "0",
+                       "--resume", "--quiet")
+    assert code == 0 and "0 runs done (8 already there)" in text.out
+
+
+def test_ctrl_c_leaves_a_readable_partial_table_and_resume_completes_it(tmp_path):
+    # continuous hold and 4 substeps: slow enough runs that the interrupt comes mid-sweep
+    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 0.25, "hold": "continuous",
+                     "substeps": 4},
+            "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
+                     "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
+    path = write_spec(tmp_path / "s.yaml", spec)
+    out = tmp_path / "out"
+    process = subprocess.Popen([ARM_MOTION, "sweep", str(path), "--out", str(out),
+                                "--workers", "0", "--quiet"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (out / "results.parquet").exists() and time.monotonic() < deadline:
+            assert process.poll() is None, process.communicate()
+            time.sleep(0.02)
+        os.kill(process.pid, signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    assert process.returncode == 130, err
+    assert err.strip().endswith("arm-motion: interrupted")
+    partial = rows_of(out)
+    assert 0 < len(partial) < 40
+    resumed = subprocess.run([ARM_MOTION, "sweep", str(path), "--out", str(out), "--workers",
+                              "0", "--resume", "--quiet"], capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"({len(partial)} already there)" in resumed.stdout
+    complete = rows_of(out)
+    sweeps.sweep(path, tmp_path / "whole", workers=0, progress=False)
+    assert complete == rows_of(tmp_path / "whole")
+    assert all(complete[i] == row for i, row in partial.items())
