@@ -8,8 +8,10 @@ momentum is a pure moment on link i-1, and joint i carries k_r I_m times its
 axial acceleration through the gear. Motor stator masses are lumped into the
 link that carries them (``lumped_links``).
 
-The inertia matrix is assembled from the bodies' Jacobians (eq. 18, the rotors
-as rank-one terms), and forward dynamics solves B qdd = tau - N by Cholesky.
+The inertia matrix is eq. (18) summed by composite rigid bodies (the rotors as
+rank-one terms), and forward dynamics solves B qdd = tau - N by Cholesky. The
+``_into`` functions at the end work in preallocated data (``make_data``), allocate
+nothing, and are what the compiled closed loop (``arm_sim.compiled``) calls.
 
 The constant model is one flat vector (``pack``), built once by ``arm_model.Robot``:
 dh (n, 4) [a, alpha, d, offset]; mass (n,) kg; com (n, 3) m in frame i;
@@ -282,56 +284,76 @@ def _point_jacobian(poses, count, point, out):
 
 @njit(cache=True)
 def _inertia_from_frames(params, poses, out):
-    """B(q) = sum over lumped links of m Jp^T Jp + Jo^T (R I R^T) Jo, plus for each rotor
-    I_m u u^T with u_j = z_k . z_j (j < k) and u_k = k_r (eq. 18 with axial rotors)."""
+    """B(q) (eq. 18 with axial rotors) from the frames' poses into ``out``."""
     n = out.shape[0]
-    _inertia_into(_unpack(params, n), poses, out, np.empty((3, n)), np.empty((3, n)), np.empty(3),
+    _inertia_into(_unpack(params, n), poses, out, np.empty((3, n)), np.empty((3, n)),
                   np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
 
 
 @njit(cache=True)
-def _inertia_into(model, poses, out, jp, jo, centre, world, tmp, u):
-    """``_inertia_from_frames`` from the unpacked model, with its scratch given: jp, jo
-    (3, n), centre (3,), world, tmp (3, 3), u (n,)."""
+def _inertia_into(model, poses, out, momentum, angular, world, tmp, u):
+    """B(q) of eq. (18) by composite rigid bodies, into ``out`` (n, n) kg m^2: the bodies'
+    sum of ``_inertia_into`` regrouped, ~2x fewer operations.
+
+    Joint j turns the composite of links j..n-1 (mass M, first moment h = M c, inertia J about
+    the base origin, all base frame) with the unit twist (z_j, v_j = O_j x z_j); its momentum
+    is p = M v_j + z_j x h, L = h x v_j + J z_j, and b_ij = z_i . L + v_i . p for i <= j. The
+    rotor k adds I_m u u^T, u_j = z_k . z_j (j < k) and u_k = k_r. Scratch: momentum, angular (3, n); world,
+    tmp (3, 3); u (n,).
+    """
     n = out.shape[0]
     mass, com, inertia, rotor, ratio = model[1], model[2], model[3], model[4], model[5]
-    for a in range(n):
-        for b in range(n):
-            out[a, b] = 0.0
-    # indices only, no views: a view per vector costs more than its arithmetic
-    for i in range(n):
+    total = 0.0
+    h0 = h1 = h2 = 0.0
+    j00 = j11 = j22 = j01 = j02 = j12 = 0.0
+    for i in range(n - 1, -1, -1):
         p = i + 1
-        for r in range(3):
-            centre[r] = poses[p, r, 3] + poses[p, r, 0] * com[i, 0] + poses[p, r, 1] * com[i, 1] \
-                + poses[p, r, 2] * com[i, 2]
+        c0 = poses[p, 0, 3] + poses[p, 0, 0] * com[i, 0] + poses[p, 0, 1] * com[i, 1] \
+            + poses[p, 0, 2] * com[i, 2]
+        c1 = poses[p, 1, 3] + poses[p, 1, 0] * com[i, 0] + poses[p, 1, 1] * com[i, 1] \
+            + poses[p, 1, 2] * com[i, 2]
+        c2 = poses[p, 2, 3] + poses[p, 2, 0] * com[i, 0] + poses[p, 2, 1] * com[i, 1] \
+            + poses[p, 2, 2] * com[i, 2]
         for r in range(3):  # R I R^T
             for c in range(3):
                 tmp[r, c] = poses[p, r, 0] * inertia[i, 0, c] + poses[p, r, 1] * inertia[i, 1, c] \
                     + poses[p, r, 2] * inertia[i, 2, c]
         for r in range(3):
-            for c in range(3):
+            for c in range(r, 3):
                 world[r, c] = tmp[r, 0] * poses[p, c, 0] + tmp[r, 1] * poses[p, c, 1] \
                     + tmp[r, 2] * poses[p, c, 2]
-        for j in range(i + 1):  # _point_jacobian, and the angular columns z_j
-            dx = centre[0] - poses[j, 0, 3]
-            dy = centre[1] - poses[j, 1, 3]
-            dz = centre[2] - poses[j, 2, 3]
-            z0, z1, z2 = poses[j, 0, 2], poses[j, 1, 2], poses[j, 2, 2]
-            jp[0, j] = z1 * dz - z2 * dy
-            jp[1, j] = z2 * dx - z0 * dz
-            jp[2, j] = z0 * dy - z1 * dx
-            jo[0, j] = z0
-            jo[1, j] = z1
-            jo[2, j] = z2
         m = mass[i]
-        for a in range(i + 1):
-            iw0 = world[0, 0] * jo[0, a] + world[0, 1] * jo[1, a] + world[0, 2] * jo[2, a]
-            iw1 = world[1, 0] * jo[0, a] + world[1, 1] * jo[1, a] + world[1, 2] * jo[2, a]
-            iw2 = world[2, 0] * jo[0, a] + world[2, 1] * jo[1, a] + world[2, 2] * jo[2, a]
-            for b in range(a + 1):
-                value = m * (jp[0, a] * jp[0, b] + jp[1, a] * jp[1, b] + jp[2, a] * jp[2, b]) \
-                    + iw0 * jo[0, b] + iw1 * jo[1, b] + iw2 * jo[2, b]
-                out[a, b] += value
+        total += m
+        h0 += m * c0
+        h1 += m * c1
+        h2 += m * c2
+        square = c0 * c0 + c1 * c1 + c2 * c2  # parallel axes to the base origin
+        j00 += world[0, 0] + m * (square - c0 * c0)
+        j11 += world[1, 1] + m * (square - c1 * c1)
+        j22 += world[2, 2] + m * (square - c2 * c2)
+        j01 += world[0, 1] - m * c0 * c1
+        j02 += world[0, 2] - m * c0 * c2
+        j12 += world[1, 2] - m * c1 * c2
+        z0, z1, z2 = poses[i, 0, 2], poses[i, 1, 2], poses[i, 2, 2]
+        o0, o1, o2 = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
+        v0 = o1 * z2 - o2 * z1
+        v1 = o2 * z0 - o0 * z2
+        v2 = o0 * z1 - o1 * z0
+        momentum[0, i] = total * v0 + (z1 * h2 - z2 * h1)
+        momentum[1, i] = total * v1 + (z2 * h0 - z0 * h2)
+        momentum[2, i] = total * v2 + (z0 * h1 - z1 * h0)
+        angular[0, i] = (h1 * v2 - h2 * v1) + (j00 * z0 + j01 * z1 + j02 * z2)
+        angular[1, i] = (h2 * v0 - h0 * v2) + (j01 * z0 + j11 * z1 + j12 * z2)
+        angular[2, i] = (h0 * v1 - h1 * v0) + (j02 * z0 + j12 * z1 + j22 * z2)
+    for a in range(n):
+        z0, z1, z2 = poses[a, 0, 2], poses[a, 1, 2], poses[a, 2, 2]
+        o0, o1, o2 = poses[a, 0, 3], poses[a, 1, 3], poses[a, 2, 3]
+        v0 = o1 * z2 - o2 * z1
+        v1 = o2 * z0 - o0 * z2
+        v2 = o0 * z1 - o1 * z0
+        for b in range(a, n):  # lower triangle: row b >= column a
+            out[b, a] = (z0 * angular[0, b] + z1 * angular[1, b] + z2 * angular[2, b]
+                         + v0 * momentum[0, b] + v1 * momentum[1, b] + v2 * momentum[2, b])
     for k in range(n):  # rotor k spins about z of frame k (its carrier, link k-1)
         x0, x1, x2 = poses[k, 0, 2], poses[k, 1, 2], poses[k, 2, 2]
         for j in range(k):
@@ -498,8 +520,8 @@ def _cross3(a, b):
 
 @njit(cache=True)
 def inertia_derivative(params, q):
-    """dB/dq, (n, n, n): [k, i, j] = d b_ij / d q_k, from the same Jacobian form as
-    ``_inertia_from_frames`` (compiled twin of ``lagrange.inertia_derivative``).
+    """dB/dq, (n, n, n): [k, i, j] = d b_ij / d q_k, from the Jacobian form of eq. (18)
+    (compiled twin of ``lagrange.inertia_derivative``).
 
     Joint k+1 turns everything carried by frames > k about z_k through O_k: axes get
     z_k x axis, points z_k x (p - O_k), world inertias S W - W S.
@@ -640,7 +662,7 @@ def forward_dynamics_into(model, q, qd, tau, wrench, data, out):
     # R(0, n) is the flange frame's rotation, the same product _tip_wrench forms
     _wrench_in_frame(poses[n], wrench, tip_force, tip_moment)
     _bias_into(model, qd, rot, pos, work, bias, tip_force, tip_moment, zeros, base_accel)
-    _inertia_into(model, poses, b, jp, jo, centre, world, tmp, u)
+    _inertia_into(model, poses, b, jp, jo, world, tmp, u)
     for i in range(n):
         rhs[i] = tau[i] - bias[i]
     # Cholesky B = L L^T, then two triangular solves

@@ -646,6 +646,20 @@ class SweepSummary:
     interrupted: bool = False
 
 
+def _preflight(runs: list[dict]) -> None:
+    """Load every robot file and plan every scenario the runs name, once, here: a bad file or
+    scenario is the user's one-line error (exit 2), not a failed row per run."""
+    seen = set()
+    for run in runs:
+        nominal = run["controller_robot"] or run["robot"]
+        combination = (run["scenario"], run["robot"], nominal, run["spline"],
+                       run["points_per_segment"])
+        if combination not in seen:
+            seen.add(combination)
+            _robot(run["robot"])
+            _plan(run["scenario"], nominal, run["spline"], run["points_per_segment"])
+
+
 def _prepare_out(spec: Spec, spec_path: Path, out: Path, resume: bool):
     import pyarrow.parquet as pq
     out.mkdir(parents=True, exist_ok=True)
@@ -674,6 +688,7 @@ def sweep(spec_path: str | Path, out: str | Path, *, scheduler: str | None = Non
     spec = load_spec(spec_path)
     out = Path(out)
     runs = spec.runs()
+    _preflight(runs)
     existing = _prepare_out(spec, spec_path, out, resume)
     done_keys = set(existing.column("run_key").to_pylist()) if existing is not None else set()
     todo = [(i, run) for i, run in enumerate(runs) if run_key(run) not in done_keys]
@@ -710,6 +725,8 @@ def _task_key(task) -> str:
 
 def _execute(tasks, scheduler: str | None, workers: int):
     """Yield each task's rows as it completes: serially, on a LocalCluster, or on a cluster."""
+    if not tasks:
+        return
     if workers == 0 and scheduler is None:
         for task in tasks:
             yield run_task(task)

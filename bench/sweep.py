@@ -173,8 +173,67 @@ def bench_forward_dynamics(args) -> None:
               f"|qdd - aba| = {np.max(np.abs(robot.forward_dynamics(q, qd, tau) - check)):.2g})")
 
 
+def _noop(x):
+    return x
+
+
 def bench_sweep(args) -> None:
-    print("3. sweeps: not yet")
+    import tempfile
+
+    import yaml
+    from dask.distributed import Client, LocalCluster
+
+    from arm_motion import sweep as sweeps
+    half = max(args.runs // 2, 1)
+    spec = {"base": {"scenario": "pick_place", "spline": "clamped"}, "grid": {"law": ["ctc", "pdg"]},
+            "sample": {"method": "lhs", "n": half, "seed": 1,
+                       "ranges": {"mass_scale": [0.7, 1.3], "payload_kg": [0.0, 2.0]}}}
+    print(f"3. sweep of {2 * half} pick-and-place runs (CTC and PD+G, model error and payload) "
+          f"({load()})")
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "spec.yaml"
+        path.write_text(yaml.safe_dump(spec))
+        sweeps._warm()
+        start = time.perf_counter()
+        serial = sweeps.sweep(path, Path(folder) / "serial", workers=0, progress=False)
+        serial_s = time.perf_counter() - start
+        loop_s = sum(sweeps.read_results(Path(folder) / "serial").column("wall_s").to_pylist())
+        start = time.perf_counter()
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          scheduler_port=0, dashboard_address=None, silence_logs=40) as cluster, \
+                Client(cluster) as client:
+            client.run(sweeps._warm)
+            startup_s = time.perf_counter() - start
+            # Dask's own cost per task: round trips of tasks that do nothing, 2 in flight
+            count = 400
+            begin = time.perf_counter()
+            for future in [client.submit(_noop, i, pure=False) for i in range(count)]:
+                future.result()
+            per_task_s = (time.perf_counter() - begin) / count * 2  # 2 workers share them
+            start = time.perf_counter()
+            parallel = sweeps.sweep(path, Path(folder) / "cluster",
+                                    scheduler=cluster.scheduler_address, workers=2,
+                                    progress=False)
+            cluster_s = time.perf_counter() - start
+        same = _rows(Path(folder) / "serial") == _rows(Path(folder) / "cluster")
+    runs = serial.done
+    task_s = 2 * cluster_s / parallel.tasks  # a task's share of the two workers' time
+    print(f"   serially, this process             {runs / serial_s:8.2f} runs/s "
+          f"({serial_s:.2f} s; the loops alone {loop_s:.2f} s)")
+    print(f"   LocalCluster, 2 worker processes   {runs / cluster_s:8.2f} runs/s "
+          f"({cluster_s:.2f} s, {parallel.tasks} tasks; start-up and warm-up {startup_s:.1f} s "
+          f"not counted)   speed-up {serial_s / cluster_s:.2f}x (target >= 1.7x: "
+          f"{'met' if serial_s / cluster_s >= 1.7 else 'missed'})")
+    print(f"   per-task overhead: {per_task_s * 1e3:.2f} ms of a task's {task_s * 1e3:.0f} ms = "
+          f"{per_task_s / task_s * 100:.2f} % (target < 5 %: "
+          f"{'met' if per_task_s / task_s < 0.05 else 'missed'})")
+    print(f"   rows equal serial and on the cluster (wall_s aside): {same}   ({load()})")
+
+
+def _rows(out):
+    from arm_motion import sweep as sweeps
+    rows = sweeps.read_results(out).to_pylist()
+    return [repr(sorted((k, v) for k, v in row.items() if k != "wall_s")) for row in rows]
 
 
 def main() -> None:

@@ -216,3 +216,13 @@ def test_ctrl_c_leaves_a_readable_partial_table_and_resume_completes_it(tmp_path
     sweeps.sweep(path, tmp_path / "whole", workers=0, progress=False)
     assert complete == rows_of(tmp_path / "whole")
     assert all(complete[i] == row for i, row in partial.items())
+
+
+def test_an_unknown_scenario_is_one_line_before_any_run(tmp_path, capsys):
+    spec = copy.deepcopy(SMALL)
+    spec["base"]["scenario"] = "no_such_scenario"
+    path = write_spec(tmp_path / "s.yaml", spec)
+    code, out = _main(capsys, "sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "0")
+    assert code == 2
+    assert len(out.err.strip().splitlines()) == 1 and "no_such_scenario" in out.err
+    assert not (tmp_path / "out" / "results.parquet").exists()
