@@ -279,8 +279,7 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
     n = plant.robot.n
     times = step_times(steps + 1, plant.rate_hz)
     disturbance = plant.disturbance
-    state = disturbance._rng.bit_generator.state if disturbance.kind == "noise" else None
-    sequence = disturbance.torques(times[:steps])
+    sequence = disturbance.torques(times[:steps], advance=False)
     trajectory = controller.trajectory
     if trajectory is None:
         traj = (False, np.zeros(1), np.zeros((1, n)), np.zeros((1, 6, 3 * n)), 0.0)
@@ -306,9 +305,7 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
         np.asarray(controller.kv, dtype=float), np.asarray(controller.effort_limits, dtype=float),
         traj, bool(controller_knows_wrench and wrench.active), int(command_delay),
         hold == "continuous", q, qd, rows)
-    if state is not None and done < steps:  # the Python loop draws once per step it runs
-        disturbance._rng.bit_generator.state = state
-        disturbance.torques(times[:done])
+    disturbance.torques(times[:done])  # the draws the run used, as the Python loop makes them
     names = plant.robot.joint_names
     if status == _BAD_COMMAND:
         raise ValueError(f"command[{joint}] ({names[joint]}): expected a finite torque, "

@@ -6,6 +6,7 @@ control period at the start of the step and held over it, exactly as the command
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -83,9 +84,10 @@ class Disturbance:
             return self.magnitude * math.sin(2.0 * math.pi * self.frequency * (t - self.start))
         return self.magnitude * self._rng.standard_normal(self.n)
 
-    def torques(self, times) -> np.ndarray:
+    def torques(self, times, advance: bool = True) -> np.ndarray:
         """d(t) at each of ``times`` (K,) s, taken in order: (K, n) N m, the values K calls of
-        ``torque`` return, and for ``noise`` the same draws (the generator advances alike)."""
+        ``torque`` return, and for ``noise`` the same draws (the generator advances alike, or,
+        with ``advance=False``, a copy of it does and this one stays where it is)."""
         times = np.asarray(times, dtype=float)
         out = np.zeros((times.size, self.n))
         if self.kind == "none":
@@ -98,7 +100,8 @@ class Disturbance:
                      for t in times[on]]  # math.sin, as torque(): numpy's sin may differ by 1 ulp
             out[on] = self.magnitude * np.asarray(phase)[:, None]
         else:
-            out[on] = self.magnitude * self._rng.standard_normal((int(on.sum()), self.n))
+            rng = self._rng if advance else copy.deepcopy(self._rng)
+            out[on] = self.magnitude * rng.standard_normal((int(on.sum()), self.n))
         return out
 
 

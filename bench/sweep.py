@@ -240,7 +240,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.7,
                         help="sim seconds of the loop runs (default: the scenario's 5.7)")
-    parser.add_argument("--repeat", type=int, default=3, help="repetitions (best is kept)")
+    parser.add_argument("--repeat", type=int, default=7, help="repetitions (best is kept)")
     parser.add_argument("--runs", type=int, default=64, help="runs of the sweep bench")
     parser.add_argument("--skip-sweep", action="store_true", help="only parts 1 and 2")
     args = parser.parse_args()

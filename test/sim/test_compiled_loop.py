@@ -213,3 +213,15 @@ def test_flange_errors_equal_the_metrics(rng):
 def test_unknown_engine_is_refused():
     with pytest.raises(ValueError, match="engine: expected one of"):
         run_closed_loop(ROBOT, duration=0.01, engine="fortran")
+
+
+def test_a_diverged_run_advances_the_generator_by_the_steps_it_ran():
+    used = {}
+    for engine in ("python", "compiled"):
+        d = Disturbance("noise", np.full(6, 0.5), seed=5)
+        run = run_closed_loop(ROBOT, law="pdg", kp=np.full(6, 900.0), kv=np.full(6, 600.0),
+                              trajectory=_step(NAMES), rate_hz=100.0, duration=5.0,
+                              initial_positions=Q0, disturbance=d, engine=engine)
+        assert run.divergence is not None
+        used[engine] = d.torque(10.0)
+    np.testing.assert_array_equal(used["compiled"], used["python"])
