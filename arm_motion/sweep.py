@@ -523,10 +523,6 @@ def run_task(runs: list[tuple[int, dict]]) -> list[dict]:
 # The table
 
 
-def _axis_values(spec: Spec, runs: list[dict]) -> dict[str, list]:
-    return {name: [run[name] for run in runs] for name in spec.axes}
-
-
 class Table:
     """The rows of a sweep, kept in memory and rewritten atomically to DIR/results.parquet."""
 
@@ -612,16 +608,18 @@ def read_results(out: str | Path):
 # The sweep
 
 
-def group_runs(todo: list[tuple[int, dict]], workers: int, steps_per_task: int = 300_000):
-    """Runs in tasks of about ``steps_per_task`` plant steps (a few seconds of work, so Dask's
-    per-task cost of a few milliseconds stays well under 5 %), and at least 4 tasks per
-    worker while there are enough runs to keep every worker busy to the end."""
+def group_runs(todo: list[tuple[int, dict]], workers: int, steps_per_task: int = 300_000,
+               least_steps: int = 30_000):
+    """Runs in tasks of at most about ``steps_per_task`` plant steps (a few seconds of work),
+    smaller while that leaves fewer than 16 tasks per worker (so the last tasks balance
+    across workers), but never under ``least_steps`` (~0.3 s at 100,000 steps/s: Dask's ~7 ms
+    per task is then ~2 %, see bench/sweep.py)."""
     def cost(run):
         duration = run["duration"] or 6.0
         return duration * run["rate_hz"] * run["substeps"] * (4 if run["hold"] == "continuous"
                                                                else 1)
     total = sum(cost(run) for _, run in todo)
-    target = min(steps_per_task, max(total / (4 * max(workers, 1)), 1.0))
+    target = max(min(steps_per_task, total / (16 * max(workers, 1))), least_steps)
     tasks, current, acc = [], [], 0.0
     for item in todo:
         current.append(item)
@@ -718,6 +716,15 @@ def sweep(spec_path: str | Path, out: str | Path, *, scheduler: str | None = Non
     return summary
 
 
+def local_cluster(workers: int):
+    """A Dask LocalCluster of ``workers`` processes of one thread, every server of it (the
+    scheduler, the workers, their HTTP endpoints) on 127.0.0.1 and free ports."""
+    from dask.distributed import LocalCluster
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                        host="127.0.0.1", scheduler_port=0, dashboard_address="127.0.0.1:0",
+                        worker_dashboard_address="127.0.0.1:0", silence_logs=40)
+
+
 def _task_key(task) -> str:
     text = json.dumps([[index, run_key(run)] for index, run in task])
     return hashlib.sha256(text.encode()).hexdigest()[:24]
@@ -731,12 +738,10 @@ def _execute(tasks, scheduler: str | None, workers: int):
         for task in tasks:
             yield run_task(task)
         return
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", scheduler_port=0, dashboard_address=None,
-                               silence_logs=40)
+        cluster = local_cluster(workers)
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout="30s")

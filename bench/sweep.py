@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -173,6 +172,12 @@ def bench_forward_dynamics(args) -> None:
               f"|qdd - aba| = {np.max(np.abs(robot.forward_dynamics(q, qd, tau) - check)):.2g})")
 
 
+def _cpu_seconds() -> float:
+    import resource
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _noop(x):
     return x
 
@@ -181,7 +186,7 @@ def bench_sweep(args) -> None:
     import tempfile
 
     import yaml
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     from arm_motion import sweep as sweeps
     half = max(args.runs // 2, 1)
@@ -194,14 +199,13 @@ def bench_sweep(args) -> None:
         path = Path(folder) / "spec.yaml"
         path.write_text(yaml.safe_dump(spec))
         sweeps._warm()
+        sweeps._preflight(sweeps.load_spec(path).runs())  # plans once, outside either timing
         start = time.perf_counter()
         serial = sweeps.sweep(path, Path(folder) / "serial", workers=0, progress=False)
         serial_s = time.perf_counter() - start
         loop_s = sum(sweeps.read_results(Path(folder) / "serial").column("wall_s").to_pylist())
         start = time.perf_counter()
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          scheduler_port=0, dashboard_address=None, silence_logs=40) as cluster, \
-                Client(cluster) as client:
+        with sweeps.local_cluster(2) as cluster, Client(cluster) as client:
             client.run(sweeps._warm)
             startup_s = time.perf_counter() - start
             # Dask's own cost per task: round trips of tasks that do nothing, 2 in flight
@@ -211,10 +215,14 @@ def bench_sweep(args) -> None:
                 future.result()
             per_task_s = (time.perf_counter() - begin) / count * 2  # 2 workers share them
             start = time.perf_counter()
+            cpu = client.run(_cpu_seconds)
+            main_cpu = _cpu_seconds()
             parallel = sweeps.sweep(path, Path(folder) / "cluster",
                                     scheduler=cluster.scheduler_address, workers=2,
                                     progress=False)
             cluster_s = time.perf_counter() - start
+            cpu = {k: v - cpu[k] for k, v in client.run(_cpu_seconds).items()}
+            main_cpu = _cpu_seconds() - main_cpu
         same = _rows(Path(folder) / "serial") == _rows(Path(folder) / "cluster")
     runs = serial.done
     task_s = 2 * cluster_s / parallel.tasks  # a task's share of the two workers' time
@@ -224,10 +232,47 @@ def bench_sweep(args) -> None:
           f"({cluster_s:.2f} s, {parallel.tasks} tasks; start-up and warm-up {startup_s:.1f} s "
           f"not counted)   speed-up {serial_s / cluster_s:.2f}x (target >= 1.7x: "
           f"{'met' if serial_s / cluster_s >= 1.7 else 'missed'})")
+    print(f"   CPU the workers got: " + ", ".join(f"{v / cluster_s * 100:.0f} %" for v in
+                                                 cpu.values()) + " of a core each; this "
+          f"process (scheduler, client, table) {main_cpu / cluster_s * 100:.0f} %")
     print(f"   per-task overhead: {per_task_s * 1e3:.2f} ms of a task's {task_s * 1e3:.0f} ms = "
           f"{per_task_s / task_s * 100:.2f} % (target < 5 %: "
           f"{'met' if per_task_s / task_s < 0.05 else 'missed'})")
-    print(f"   rows equal serial and on the cluster (wall_s aside): {same}   ({load()})")
+    print(f"   rows equal serial and on the cluster (wall_s aside): {same}")
+    one, two = _plain_processes()
+    print(f"   peer: the same loop in plain processes, no Dask: 2 at once do {2 * one / two:.2f}x "
+          f"the work of 1 in the same time (1: {one:.2f} s, 2: {two:.2f} s); Dask / peer = "
+          f"{serial_s / cluster_s / (2 * one / two):.2f}   ({load()})")
+
+
+_PLAIN = """
+from arm_model import Robot
+from arm_motion.inproc import run_closed_loop
+from arm_control.reference import JointTrajectory
+import numpy as np, time
+robot = Robot.default()
+path = JointTrajectory(robot.joint_names, [0.0], [np.deg2rad([30, -45, 60, 20, 45, -30])])
+run_closed_loop(robot, trajectory=path, duration=0.01)
+start = time.perf_counter()
+for _ in range(30):
+    run_closed_loop(robot, trajectory=path, duration=10.0)
+print(time.perf_counter() - start)
+"""
+
+
+def _plain_processes() -> tuple[float, float]:
+    """Wall s of a fixed amount of loop work in one process alone, and (the slower of) two
+    processes doing it at once: what this machine's two cores give two processes now."""
+    import subprocess
+
+    def start():
+        return subprocess.Popen([sys.executable, "-c", _PLAIN], stdout=subprocess.PIPE,
+                                text=True)
+    alone = start()
+    one = float(alone.communicate(timeout=300)[0])
+    pair = [start(), start()]
+    two = max(float(p.communicate(timeout=300)[0]) for p in pair)
+    return one, two
 
 
 def _rows(out):
@@ -243,10 +288,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=7, help="repetitions (best is kept)")
     parser.add_argument("--runs", type=int, default=64, help="runs of the sweep bench")
     parser.add_argument("--skip-sweep", action="store_true", help="only parts 1 and 2")
+    parser.add_argument("--only-sweep", action="store_true", help="only part 3")
     args = parser.parse_args()
     print(f"cores: {os.cpu_count()}, {load()}")
-    bench_loop(args)
-    bench_forward_dynamics(args)
+    if not args.only_sweep:
+        bench_loop(args)
+        bench_forward_dynamics(args)
     if not args.skip_sweep:
         bench_sweep(args)
 

@@ -16,11 +16,22 @@ from sweeptools import rows_of, write_spec
 from arm_motion import sweep as sweeps
 
 BIN = Path(sys.executable).parent
-# substeps make each run ~0.1 s, so the sweep outlasts the kill by seconds
-SPEC = {"base": {"scenario": "step", "law": "ctc", "duration": 0.6, "substeps": 8},
-        "grid": {"law": ["ctc", "pdg"], "kv": [40.0, 60.0, 80.0], "rate_hz": [500.0, 1000.0]},
+# substeps make each run ~0.06 s and the sweep ~10 tasks, so it outlasts the kill
+SPEC = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0, "substeps": 8},
+        "grid": {"law": ["ctc", "pdg"], "kv": [30.0, 40.0, 50.0, 60.0, 70.0, 80.0],
+                 "rate_hz": [500.0, 1000.0]},
         "sample": {"method": "lhs", "n": 2, "seed": 5, "ranges": {"mass_scale": [0.9, 1.1]}}}
-RUNS = 2 * 3 * 2 * 2
+RUNS = 2 * 6 * 2 * 2
+
+
+def assert_loopback_only(pids) -> None:
+    """Every socket these processes listen on is bound to 127.0.0.1."""
+    import psutil
+    listening = [(pid, c.laddr) for pid in pids
+                 for c in psutil.Process(pid).net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN]
+    assert listening
+    assert all(address.ip == "127.0.0.1" for _, address in listening), listening
 
 
 def _free_port() -> int:
@@ -59,8 +70,10 @@ def cluster(tmp_path):
         return process
 
     try:
+        # --no-dashboard alone still serves HTTP on 0.0.0.0: --dashboard-address keeps it local
         start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", str(port),
-                            "--no-dashboard", "--scheduler-file", str(info)])
+                            "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                            "--scheduler-file", str(info)])
         deadline = time.monotonic() + 60.0
         while not info.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
@@ -68,12 +81,14 @@ def cluster(tmp_path):
         assert json.loads(info.read_text())["address"] == address
         workers = [start(f"worker{i}", ["worker", address, "--host", "127.0.0.1",
                                         "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                        "--dashboard-address", "127.0.0.1:0",
                                         "--name", f"w{i}"]) for i in range(2)]
         from dask.distributed import Client
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
             for worker in client.scheduler_info()["workers"]:
                 assert worker.startswith("tcp://127.0.0.1:")
+        assert_loopback_only([p.pid for p in started])
         yield address, workers
     finally:
         for process in reversed(started):
@@ -115,3 +130,12 @@ def test_sweep_through_a_scheduler_survives_a_killed_worker_and_equals_serial(tm
     assert sorted(through) == list(range(RUNS))
     sweeps.sweep(path, tmp_path / "serial", workers=0, progress=False)
     assert through == rows_of(tmp_path / "serial")
+
+
+def test_the_embedded_local_cluster_listens_on_loopback_only():
+    from dask.distributed import Client
+    with sweeps.local_cluster(2) as cluster, Client(cluster) as client:
+        pids = [os.getpid(), *client.run(os.getpid).values()]
+        assert len(pids) == 3
+        assert_loopback_only(pids)
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
