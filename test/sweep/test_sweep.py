@@ -226,3 +226,46 @@ def test_an_unknown_scenario_is_one_line_before_any_run(tmp_path, capsys):
     assert code == 2
     assert len(out.err.strip().splitlines()) == 1 and "no_such_scenario" in out.err
     assert not (tmp_path / "out" / "results.parquet").exists()
+
+
+def test_pdg_sweep_diverges_where_the_sampled_bound_says_and_the_report_draws_it(tmp_path):
+    """Kv T / B_ii < 2 (delay 0) and < 1 (delay 1): runs well past the wrist's bound diverge,
+    runs well inside it do not (Kp small enough not to matter here)."""
+    from PIL import Image
+    spec = {"base": {"scenario": "pick_place", "law": "pdg", "kp": 100.0, "duration": 1.0},
+            "grid": {"command_delay": [0, 1], "rate_hz": [250.0, 1000.0],
+                     "kv": [10.0, 40.0, 150.0, 400.0]}}
+    out = tmp_path / "out"
+    sweeps.sweep(write_spec(tmp_path / "s.yaml", spec), out, workers=0, progress=False)
+    robot = Robot.default()
+    scenario = load_scenario(resolve("pick_place"), robot)
+    wrist = np.min(np.diag(robot.inertia(scenario.initial_positions)))
+    runs = sweeps.load_spec(out / "spec.yaml").runs()
+    checked = 0
+    for row in sweeps.read_results(out).to_pylist():
+        run = runs[row["run_index"]]
+        ratio = run["kv"] / (run["rate_hz"] * wrist) / (2.0 if run["command_delay"] == 0 else 1.0)
+        if ratio > 1.3:
+            assert row["diverged"], (run, ratio)
+            checked += 1
+        elif ratio < 0.7:
+            assert not row["diverged"] and row["error"] == "", (run, ratio)
+            checked += 1
+    assert checked >= 12
+    figures = sweeps.report(out)
+    assert [p.name for p in figures] == ["stability_map.png", "report.md"]
+    with Image.open(figures[0]) as image:
+        assert image.size[0] > 800 and image.size[1] > 400
+    assert "16 runs of 16 in the spec" in (out / "report.md").read_text()
+
+
+def test_report_of_a_sampled_study_draws_each_axis_and_the_map(tmp_path, capsys):
+    out = tmp_path / "out"
+    sweeps.sweep(write_spec(tmp_path / "s.yaml", SMALL), out, workers=0, progress=False)
+    code, text = _main(capsys, "sweep", "report", str(out))
+    assert code == 0
+    names = [Path(line).name for line in text.out.split()]
+    assert names == ["stability_map.png", "tracking_mass_scale.png", "tracking_payload_kg.png",
+                     "tracking_map.png", "report.md"]
+    for name in names[:-1]:
+        assert (out / name).stat().st_size > 10_000
