@@ -722,7 +722,7 @@ def local_cluster(workers: int):
     from dask.distributed import LocalCluster
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                         host="127.0.0.1", scheduler_port=0, dashboard_address="127.0.0.1:0",
-                        worker_dashboard_address="127.0.0.1:0", silence_logs=40)
+                        worker_dashboard_address="127.0.0.1:0", silence_logs=50)
 
 
 def _task_key(task) -> str:

@@ -269,3 +269,37 @@ def test_report_of_a_sampled_study_draws_each_axis_and_the_map(tmp_path, capsys)
                      "tracking_map.png", "report.md"]
     for name in names[:-1]:
         assert (out / name).stat().st_size > 10_000
+
+
+def test_ctrl_c_on_the_local_cluster_ends_every_worker_and_keeps_the_table(tmp_path):
+    import psutil
+    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 0.5, "hold": "continuous",
+                     "substeps": 4},
+            "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
+                     "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
+    path = write_spec(tmp_path / "s.yaml", spec)
+    out = tmp_path / "out"
+    process = subprocess.Popen([ARM_MOTION, "sweep", str(path), "--out", str(out), "--workers",
+                                "2", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+    children = []
+    try:
+        deadline = time.monotonic() + 120.0
+        while not (out / "results.parquet").exists() and time.monotonic() < deadline:
+            assert process.poll() is None, process.communicate()
+            time.sleep(0.02)
+        children = psutil.Process(process.pid).children(recursive=True)
+        assert len(children) >= 2  # the two worker processes
+        os.killpg(process.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole group
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+    assert process.returncode == 130, err
+    assert err.strip().endswith("arm-motion: interrupted")
+    _, alive = psutil.wait_procs(children, timeout=10)
+    for child in alive:
+        child.kill()
+    assert not alive
+    assert 0 < len(rows_of(out)) < 40
