@@ -278,6 +278,9 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
         raise ValueError(f"plant: expected a plant at step 0, got step {plant.k}")
     n = plant.robot.n
     times = step_times(steps + 1, plant.rate_hz)
+    # the controller's first update (its output is step 0's, recomputed in the loop) settles
+    # what it defers to the first state: the held position, a start "now" and the like
+    controller.update(times[0], plant.q, plant.qd)
     disturbance = plant.disturbance
     sequence = disturbance.torques(times[:steps], advance=False)
     trajectory = controller.trajectory

@@ -5,7 +5,7 @@
 
 1. Steps/s of one pick-and-place run, CTC + RK4 at 1 kHz, on one core: the compiled loop
    (``run_closed_loop``'s default engine), the Python reference loop (engine="python"), and
-   MuJoCo on the same arm (the URDF of ``arm_motion.urdf.robot_urdf``, rotor inertia as
+   MuJoCo on the same arm (the URDF of ``robot_urdf``, rotor inertia as
    armature, RK4 at 1 ms, PD + bias torque computed in Python each step).
 2. Forward dynamics per call: ours inside the compiled loop (``fast.forward_dynamics_into``),
    ours from Python (``Robot.forward_dynamics``), Pinocchio's ``aba`` from Python.
@@ -54,7 +54,10 @@ def steps_per_second(fn, repeat: int) -> float:
 def mujoco_loop(robot, scenario, plan, seconds: float):
     import mujoco
 
-    from arm_motion.urdf import robot_urdf
+    try:  # the URDF generator is moving from arm_motion to arm_model
+        from arm_model.urdf import robot_urdf
+    except ImportError:
+        from arm_motion.urdf import robot_urdf
     model = mujoco.MjModel.from_xml_string(robot_urdf(robot))
     model.opt.timestep = 0.001
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
