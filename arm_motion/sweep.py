@@ -176,8 +176,8 @@ def check_value(name: str, value, source: str, path: str, n: int = N_JOINTS):
     # gains: one number for every joint, or a list of n
     if isinstance(value, list):
         if len(value) != n:
-            _fail(source, path, f"one number or a list of {n} (one per joint)",
-                  f"a list of {len(value)}", show=True)
+            _fail(source, path, f"one number or a list of {n} (one per joint), got a list of "
+                  f"{len(value)}", show=False)
         return [_number(v, source, f"{path}[{k}]", axis) for k, v in enumerate(value)]
     return _number(value, source, path, axis)
 
@@ -453,14 +453,6 @@ def simulate(run: dict):
         gravity=run["gravity_compensation"], command_delay=run["command_delay"],
         hold=run["hold"])
     return result, plant, time.perf_counter() - start
-
-
-def metric_columns(joint_names) -> list[str]:
-    columns = []
-    for prefix in ("rms_deg", "max_deg", "final_deg", "max_torque"):
-        columns += [f"{prefix}_{name}" for name in joint_names]
-    return columns + ["flange_position_rms_m", "flange_position_max_m",
-                      "flange_orientation_rms_deg", "flange_orientation_max_deg"]
 
 
 def run_one(run: dict) -> dict:
