@@ -19,11 +19,11 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
-                      "tqdm", "viser", "yourdfpy"],
+                      "tqdm", "viser", "yourdfpy", "dask[distributed]", "pyarrow"],
     extras_require={
         "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions",
                  "psutil", "websockets"],
-        "bench": ["pin"],
+        "bench": ["pin", "mujoco"],
     },
     zip_safe=True,
     maintainer="arm_motion maintainers",

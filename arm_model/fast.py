@@ -8,8 +8,10 @@ momentum is a pure moment on link i-1, and joint i carries k_r I_m times its
 axial acceleration through the gear. Motor stator masses are lumped into the
 link that carries them (``lumped_links``).
 
-The inertia matrix is assembled from the bodies' Jacobians (eq. 18, the rotors
-as rank-one terms), and forward dynamics solves B qdd = tau - N by Cholesky.
+The inertia matrix is eq. (18) summed by composite rigid bodies (the rotors as
+rank-one terms), and forward dynamics solves B qdd = tau - N by Cholesky. The
+``_into`` functions at the end work in preallocated data (``make_data``), allocate
+nothing, and are what the compiled closed loop (``arm_sim.compiled``) calls.
 
 The constant model is one flat vector (``pack``), built once by ``arm_model.Robot``:
 dh (n, 4) [a, alpha, d, offset]; mass (n,) kg; com (n, 3) m in frame i;
@@ -71,6 +73,27 @@ def _link_rotations(dh, q, rot, pos):
 
 
 @njit(cache=True)
+def _link_rotations_trig(dh, trig, q, rot, pos):
+    """``_link_rotations`` with cos and sin of each alpha given, trig (n, 2)."""
+    for i in range(q.shape[0]):
+        theta = q[i] + dh[i, 3]
+        ct, st = np.cos(theta), np.sin(theta)
+        ca, sa = trig[i, 0], trig[i, 1]
+        rot[i, 0, 0] = ct
+        rot[i, 0, 1] = -st * ca
+        rot[i, 0, 2] = st * sa
+        rot[i, 1, 0] = st
+        rot[i, 1, 1] = ct * ca
+        rot[i, 1, 2] = -ct * sa
+        rot[i, 2, 0] = 0.0
+        rot[i, 2, 1] = sa
+        rot[i, 2, 2] = ca
+        pos[i, 0] = dh[i, 0]
+        pos[i, 1] = dh[i, 2] * sa
+        pos[i, 2] = dh[i, 2] * ca
+
+
+@njit(cache=True)
 def _workspace(n):
     """Scratch arrays of one recursion (the per-call "data" of the Model/Data split),
     carved from one buffer because each allocation costs more than the arithmetic."""
@@ -97,90 +120,109 @@ def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, t
     moment about the flange origin, in the flange frame. Writes tau (n,).
     """
     n = qd.shape[0]
-    w, wd, acc, ac, spin_rate, rotor_moment, vectors = work
-    w[0, :] = 0.0
-    wd[0, :] = 0.0
-    acc[0, :] = base_accel
-    tmp, tmp2, v, vd = vectors[0], vectors[1], vectors[2], vectors[3]
+    w, wd, acc, ac, spin_rate, rotor_moment, _ = work
+    # scalars and indices only: a view per vector costs more than its arithmetic
+    for r in range(3):
+        w[0, r] = 0.0
+        wd[0, r] = 0.0
+        acc[0, r] = base_accel[r]
     for i in range(n):
-        # rotor i on link i-1 (frame i): spin s = w.z + k qd, axial rate sd
         s = w[i, 2] + ratio[i] * qd[i]
         spin_rate[i] = wd[i, 2] + ratio[i] * qdd[i]
         rotor_moment[i, 0] = rotor[i] * s * w[i, 1]
         rotor_moment[i, 1] = -rotor[i] * s * w[i, 0]
         rotor_moment[i, 2] = rotor[i] * spin_rate[i]
-        # link i: w_i = R^T (w + qd z), wd_i = R^T (wd + qdd z + qd w x z)
-        v[0] = w[i, 0]
-        v[1] = w[i, 1]
-        v[2] = w[i, 2] + qd[i]
-        vd[0] = wd[i, 0] + qd[i] * w[i, 1]
-        vd[1] = wd[i, 1] - qd[i] * w[i, 0]
-        vd[2] = wd[i, 2] + qdd[i]
+        v0 = w[i, 0]; v1 = w[i, 1]; v2 = w[i, 2] + qd[i]
+        d0 = wd[i, 0] + qd[i] * w[i, 1]
+        d1 = wd[i, 1] - qd[i] * w[i, 0]
+        d2 = wd[i, 2] + qdd[i]
+        a0 = acc[i, 0]; a1 = acc[i, 1]; a2 = acc[i, 2]
         for r in range(3):
-            w[i + 1, r] = rot[i, 0, r] * v[0] + rot[i, 1, r] * v[1] + rot[i, 2, r] * v[2]
-            wd[i + 1, r] = rot[i, 0, r] * vd[0] + rot[i, 1, r] * vd[1] + rot[i, 2, r] * vd[2]
-            acc[i + 1, r] = (rot[i, 0, r] * acc[i, 0] + rot[i, 1, r] * acc[i, 1]
-                             + rot[i, 2, r] * acc[i, 2])
-        # origin acceleration: a_i = R^T a + wd x p + w x (w x p)
-        _cross(w[i + 1], pos[i], tmp)
-        _cross(w[i + 1], tmp, tmp2)
-        _cross(wd[i + 1], pos[i], tmp)
-        for r in range(3):
-            acc[i + 1, r] += tmp[r] + tmp2[r]
-        _cross(w[i + 1], com[i], tmp)
-        _cross(w[i + 1], tmp, tmp2)
-        _cross(wd[i + 1], com[i], tmp)
-        for r in range(3):
-            ac[i, r] = acc[i + 1, r] + tmp[r] + tmp2[r]
-
-    f_next, n_next, force, moment, arm = vectors[4], vectors[5], vectors[6], vectors[7], vectors[8]
-    f_next[:] = tip_force
-    n_next[:] = tip_moment
-    iw = tmp2
+            w[i + 1, r] = rot[i, 0, r] * v0 + rot[i, 1, r] * v1 + rot[i, 2, r] * v2
+            wd[i + 1, r] = rot[i, 0, r] * d0 + rot[i, 1, r] * d1 + rot[i, 2, r] * d2
+            acc[i + 1, r] = rot[i, 0, r] * a0 + rot[i, 1, r] * a1 + rot[i, 2, r] * a2
+        wx, wy, wz = w[i + 1, 0], w[i + 1, 1], w[i + 1, 2]
+        ax, ay, az = wd[i + 1, 0], wd[i + 1, 1], wd[i + 1, 2]
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        # tmp = w x p ; tmp2 = w x tmp ; tmp = wd x p
+        t0 = wy * pz - wz * py; t1 = wz * px - wx * pz; t2 = wx * py - wy * px
+        u0 = wy * t2 - wz * t1; u1 = wz * t0 - wx * t2; u2 = wx * t1 - wy * t0
+        t0 = ay * pz - az * py; t1 = az * px - ax * pz; t2 = ax * py - ay * px
+        acc[i + 1, 0] += t0 + u0
+        acc[i + 1, 1] += t1 + u1
+        acc[i + 1, 2] += t2 + u2
+        cx, cy, cz = com[i, 0], com[i, 1], com[i, 2]
+        t0 = wy * cz - wz * cy; t1 = wz * cx - wx * cz; t2 = wx * cy - wy * cx
+        u0 = wy * t2 - wz * t1; u1 = wz * t0 - wx * t2; u2 = wx * t1 - wy * t0
+        t0 = ay * cz - az * cy; t1 = az * cx - ax * cz; t2 = ax * cy - ay * cx
+        ac[i, 0] = acc[i + 1, 0] + t0 + u0
+        ac[i, 1] = acc[i + 1, 1] + t1 + u1
+        ac[i, 2] = acc[i + 1, 2] + t2 + u2
+    f0, f1, f2 = tip_force[0], tip_force[1], tip_force[2]
+    n0, n1, n2 = tip_moment[0], tip_moment[1], tip_moment[2]
     for i in range(n - 1, -1, -1):
         m = mass[i]
-        for r in range(3):
-            force[r] = m * ac[i, r]
-            iw[r] = inertia[i, r, 0] * w[i + 1, 0] + inertia[i, r, 1] * w[i + 1, 1] \
-                + inertia[i, r, 2] * w[i + 1, 2]
-        _cross(w[i + 1], iw, moment)
-        for r in range(3):
-            moment[r] += inertia[i, r, 0] * wd[i + 1, 0] + inertia[i, r, 1] * wd[i + 1, 1] \
-                + inertia[i, r, 2] * wd[i + 1, 2]
-            arm[r] = pos[i, r] + com[i, r]
-        # about O(i-1): N + (p + c) x F + n_next + p x f_next + rotor i+1 moment
-        _cross(arm, force, tmp)
-        _cross(pos[i], f_next, tmp2)
-        for r in range(3):
-            moment[r] += tmp[r] + n_next[r] + tmp2[r]
-            force[r] += f_next[r]
+        F0 = m * ac[i, 0]; F1 = m * ac[i, 1]; F2 = m * ac[i, 2]
+        wx, wy, wz = w[i + 1, 0], w[i + 1, 1], w[i + 1, 2]
+        ax, ay, az = wd[i + 1, 0], wd[i + 1, 1], wd[i + 1, 2]
+        I = inertia[i]
+        iw0 = I[0, 0] * wx + I[0, 1] * wy + I[0, 2] * wz
+        iw1 = I[1, 0] * wx + I[1, 1] * wy + I[1, 2] * wz
+        iw2 = I[2, 0] * wx + I[2, 1] * wy + I[2, 2] * wz
+        M0 = wy * iw2 - wz * iw1; M1 = wz * iw0 - wx * iw2; M2 = wx * iw1 - wy * iw0
+        M0 += I[0, 0] * ax + I[0, 1] * ay + I[0, 2] * az
+        M1 += I[1, 0] * ax + I[1, 1] * ay + I[1, 2] * az
+        M2 += I[2, 0] * ax + I[2, 1] * ay + I[2, 2] * az
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        r0 = px + com[i, 0]; r1 = py + com[i, 1]; r2 = pz + com[i, 2]
+        t0 = r1 * F2 - r2 * F1; t1 = r2 * F0 - r0 * F2; t2 = r0 * F1 - r1 * F0
+        u0 = py * f2 - pz * f1; u1 = pz * f0 - px * f2; u2 = px * f1 - py * f0
+        M0 += t0 + n0 + u0; M1 += t1 + n1 + u1; M2 += t2 + n2 + u2
+        F0 += f0; F1 += f1; F2 += f2
         if i + 1 < n:
-            for r in range(3):
-                moment[r] += rotor_moment[i + 1, r]
-        # joint axis z(i-1) in frame i is R^T e3 = row 2 of R
-        tau[i] = (rot[i, 2, 0] * moment[0] + rot[i, 2, 1] * moment[1] + rot[i, 2, 2] * moment[2]
+            M0 += rotor_moment[i + 1, 0]; M1 += rotor_moment[i + 1, 1]; M2 += rotor_moment[i + 1, 2]
+        tau[i] = (rot[i, 2, 0] * M0 + rot[i, 2, 1] * M1 + rot[i, 2, 2] * M2
                   + ratio[i] * rotor[i] * spin_rate[i])
-        for r in range(3):
-            f_next[r] = rot[i, r, 0] * force[0] + rot[i, r, 1] * force[1] + rot[i, r, 2] * force[2]
-            n_next[r] = rot[i, r, 0] * moment[0] + rot[i, r, 1] * moment[1] \
-                + rot[i, r, 2] * moment[2]
+        f0 = rot[i, 0, 0] * F0 + rot[i, 0, 1] * F1 + rot[i, 0, 2] * F2
+        f1 = rot[i, 1, 0] * F0 + rot[i, 1, 1] * F1 + rot[i, 1, 2] * F2
+        f2 = rot[i, 2, 0] * F0 + rot[i, 2, 1] * F1 + rot[i, 2, 2] * F2
+        n0 = rot[i, 0, 0] * M0 + rot[i, 0, 1] * M1 + rot[i, 0, 2] * M2
+        n1 = rot[i, 1, 0] * M0 + rot[i, 1, 1] * M1 + rot[i, 1, 2] * M2
+        n2 = rot[i, 2, 0] * M0 + rot[i, 2, 1] * M1 + rot[i, 2, 2] * M2
 
 
 @njit(cache=True)
 def _tip_wrench(rot, wrench, tip_force, tip_moment):
     """Express a base-frame wrench (6,) in the flange frame."""
+    _tip_wrench_into(rot, wrench, tip_force, tip_moment, np.empty((3, 3)), np.empty((3, 3)))
+
+
+@njit(cache=True)
+def _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step):
+    """``_tip_wrench`` with its two (3, 3) scratch matrices given."""
     n = rot.shape[0]
-    total = np.eye(3)
-    step = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            total[r, c] = 1.0 if r == c else 0.0
     for i in range(n):  # R(0, n) by hand: numba's @ on 3x3 goes through BLAS, ~1 us a call
         for r in range(3):
             for c in range(3):
                 step[r, c] = (total[r, 0] * rot[i, 0, c] + total[r, 1] * rot[i, 1, c]
                               + total[r, 2] * rot[i, 2, c])
-        total[:, :] = step
+        for r in range(3):
+            for c in range(3):
+                total[r, c] = step[r, c]
+    _wrench_in_frame(total, wrench, tip_force, tip_moment)
+
+
+@njit(cache=True)
+def _wrench_in_frame(rotation, wrench, tip_force, tip_moment):
+    """R^T f, R^T m of a base-frame wrench (6,), R (3, 3) or wider the frame's orientation."""
     for r in range(3):
-        tip_force[r] = total[0, r] * wrench[0] + total[1, r] * wrench[1] + total[2, r] * wrench[2]
-        tip_moment[r] = total[0, r] * wrench[3] + total[1, r] * wrench[4] + total[2, r] * wrench[5]
+        tip_force[r] = (rotation[0, r] * wrench[0] + rotation[1, r] * wrench[1]
+                        + rotation[2, r] * wrench[2])
+        tip_moment[r] = (rotation[0, r] * wrench[3] + rotation[1, r] * wrench[4]
+                         + rotation[2, r] * wrench[5])
 
 
 def pack(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity) -> np.ndarray:
@@ -210,14 +252,17 @@ def _unpack(params, n):
 
 
 @njit(cache=True)
-def _bias(params, q, qd, wrench, rot, pos, work, out):
-    """N(q, qd) = C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out``."""
-    n = q.shape[0]
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
-    tip_force = np.empty(3)
-    tip_moment = np.empty(3)
-    _tip_wrench(rot, wrench, tip_force, tip_moment)
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, np.zeros(n), -gravity, tip_force,
+def _bias_into(model, qd, rot, pos, work, out, tip_force, tip_moment, zeros, base_accel):
+    """``_bias`` from the unpacked model, given the flange wrench in the flange frame
+    (tip_force, tip_moment (3,)) and scratch: zeros (n,) (must hold zeros: the qdd of the
+    bias), base_accel (3,)."""
+    n = qd.shape[0]
+    dh, mass, com, inertia, rotor, ratio = model[0], model[1], model[2], model[3], model[4], \
+        model[5]
+    viscous, coulomb, gravity = model[6], model[7], model[8]
+    for r in range(3):
+        base_accel[r] = -gravity[r]
+    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, zeros, base_accel, tip_force,
           tip_moment, out, work)
     for i in range(n):
         out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
@@ -239,45 +284,80 @@ def _point_jacobian(poses, count, point, out):
 
 @njit(cache=True)
 def _inertia_from_frames(params, poses, out):
-    """B(q) = sum over lumped links of m Jp^T Jp + Jo^T (R I R^T) Jo, plus for each rotor
-    I_m u u^T with u_j = z_k . z_j (j < k) and u_k = k_r (eq. 18 with axial rotors)."""
+    """B(q) (eq. 18 with axial rotors) from the frames' poses into ``out``."""
     n = out.shape[0]
-    _, mass, com, inertia, rotor, ratio, _, _, _ = _unpack(params, n)
-    out[:, :] = 0.0
-    jp = np.empty((3, n))
-    jo = np.empty((3, n))
-    centre = np.empty(3)
-    world = np.empty((3, 3))
-    tmp = np.empty((3, 3))
-    u = np.empty(n)
-    for i in range(n):
-        pose = poses[i + 1]
-        for r in range(3):
-            centre[r] = pose[r, 3] + pose[r, 0] * com[i, 0] + pose[r, 1] * com[i, 1] \
-                + pose[r, 2] * com[i, 2]
+    _inertia_into(_unpack(params, n), poses, out, np.empty((3, n)), np.empty((3, n)),
+                  np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
+
+
+@njit(cache=True)
+def _inertia_into(model, poses, out, momentum, angular, world, tmp, u):
+    """B(q) of eq. (18) by composite rigid bodies, into ``out`` (n, n) kg m^2: the bodies'
+    sum of ``_inertia_into`` regrouped, ~2x fewer operations.
+
+    Joint j turns the composite of links j..n-1 (mass M, first moment h = M c, inertia J about
+    the base origin, all base frame) with the unit twist (z_j, v_j = O_j x z_j); its momentum
+    is p = M v_j + z_j x h, L = h x v_j + J z_j, and b_ij = z_i . L + v_i . p for i <= j. The
+    rotor k adds I_m u u^T, u_j = z_k . z_j (j < k) and u_k = k_r. Scratch: momentum, angular (3, n); world,
+    tmp (3, 3); u (n,).
+    """
+    n = out.shape[0]
+    mass, com, inertia, rotor, ratio = model[1], model[2], model[3], model[4], model[5]
+    total = 0.0
+    h0 = h1 = h2 = 0.0
+    j00 = j11 = j22 = j01 = j02 = j12 = 0.0
+    for i in range(n - 1, -1, -1):
+        p = i + 1
+        c0 = poses[p, 0, 3] + poses[p, 0, 0] * com[i, 0] + poses[p, 0, 1] * com[i, 1] \
+            + poses[p, 0, 2] * com[i, 2]
+        c1 = poses[p, 1, 3] + poses[p, 1, 0] * com[i, 0] + poses[p, 1, 1] * com[i, 1] \
+            + poses[p, 1, 2] * com[i, 2]
+        c2 = poses[p, 2, 3] + poses[p, 2, 0] * com[i, 0] + poses[p, 2, 1] * com[i, 1] \
+            + poses[p, 2, 2] * com[i, 2]
         for r in range(3):  # R I R^T
             for c in range(3):
-                tmp[r, c] = pose[r, 0] * inertia[i, 0, c] + pose[r, 1] * inertia[i, 1, c] \
-                    + pose[r, 2] * inertia[i, 2, c]
+                tmp[r, c] = poses[p, r, 0] * inertia[i, 0, c] + poses[p, r, 1] * inertia[i, 1, c] \
+                    + poses[p, r, 2] * inertia[i, 2, c]
         for r in range(3):
-            for c in range(3):
-                world[r, c] = tmp[r, 0] * pose[c, 0] + tmp[r, 1] * pose[c, 1] + tmp[r, 2] * pose[c, 2]
-        _point_jacobian(poses, i + 1, centre, jp)
-        for j in range(i + 1):
-            jo[:, j] = poses[j, :3, 2]
+            for c in range(r, 3):
+                world[r, c] = tmp[r, 0] * poses[p, c, 0] + tmp[r, 1] * poses[p, c, 1] \
+                    + tmp[r, 2] * poses[p, c, 2]
         m = mass[i]
-        for a in range(i + 1):
-            iw0 = world[0, 0] * jo[0, a] + world[0, 1] * jo[1, a] + world[0, 2] * jo[2, a]
-            iw1 = world[1, 0] * jo[0, a] + world[1, 1] * jo[1, a] + world[1, 2] * jo[2, a]
-            iw2 = world[2, 0] * jo[0, a] + world[2, 1] * jo[1, a] + world[2, 2] * jo[2, a]
-            for b in range(a + 1):
-                value = m * (jp[0, a] * jp[0, b] + jp[1, a] * jp[1, b] + jp[2, a] * jp[2, b]) \
-                    + iw0 * jo[0, b] + iw1 * jo[1, b] + iw2 * jo[2, b]
-                out[a, b] += value
+        total += m
+        h0 += m * c0
+        h1 += m * c1
+        h2 += m * c2
+        square = c0 * c0 + c1 * c1 + c2 * c2  # parallel axes to the base origin
+        j00 += world[0, 0] + m * (square - c0 * c0)
+        j11 += world[1, 1] + m * (square - c1 * c1)
+        j22 += world[2, 2] + m * (square - c2 * c2)
+        j01 += world[0, 1] - m * c0 * c1
+        j02 += world[0, 2] - m * c0 * c2
+        j12 += world[1, 2] - m * c1 * c2
+        z0, z1, z2 = poses[i, 0, 2], poses[i, 1, 2], poses[i, 2, 2]
+        o0, o1, o2 = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
+        v0 = o1 * z2 - o2 * z1
+        v1 = o2 * z0 - o0 * z2
+        v2 = o0 * z1 - o1 * z0
+        momentum[0, i] = total * v0 + (z1 * h2 - z2 * h1)
+        momentum[1, i] = total * v1 + (z2 * h0 - z0 * h2)
+        momentum[2, i] = total * v2 + (z0 * h1 - z1 * h0)
+        angular[0, i] = (h1 * v2 - h2 * v1) + (j00 * z0 + j01 * z1 + j02 * z2)
+        angular[1, i] = (h2 * v0 - h0 * v2) + (j01 * z0 + j11 * z1 + j12 * z2)
+        angular[2, i] = (h0 * v1 - h1 * v0) + (j02 * z0 + j12 * z1 + j22 * z2)
+    for a in range(n):
+        z0, z1, z2 = poses[a, 0, 2], poses[a, 1, 2], poses[a, 2, 2]
+        o0, o1, o2 = poses[a, 0, 3], poses[a, 1, 3], poses[a, 2, 3]
+        v0 = o1 * z2 - o2 * z1
+        v1 = o2 * z0 - o0 * z2
+        v2 = o0 * z1 - o1 * z0
+        for b in range(a, n):  # lower triangle: row b >= column a
+            out[b, a] = (z0 * angular[0, b] + z1 * angular[1, b] + z2 * angular[2, b]
+                         + v0 * momentum[0, b] + v1 * momentum[1, b] + v2 * momentum[2, b])
     for k in range(n):  # rotor k spins about z of frame k (its carrier, link k-1)
-        axis = poses[k, :3, 2]
+        x0, x1, x2 = poses[k, 0, 2], poses[k, 1, 2], poses[k, 2, 2]
         for j in range(k):
-            u[j] = axis[0] * poses[j, 0, 2] + axis[1] * poses[j, 1, 2] + axis[2] * poses[j, 2, 2]
+            u[j] = x0 * poses[j, 0, 2] + x1 * poses[j, 1, 2] + x2 * poses[j, 2, 2]
         u[k] = ratio[k]
         for a in range(k + 1):
             for b in range(a + 1):
@@ -304,16 +384,8 @@ def inverse_dynamics(params, q, qd, qdd, wrench):
     the flange on the environment, moment about the flange origin.
     """
     n = q.shape[0]
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
-    rot, pos = _geometry(params, q)
-    tip_force = np.empty(3)
-    tip_moment = np.empty(3)
-    _tip_wrench(rot, wrench, tip_force, tip_moment)
     tau = np.empty(n)
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, -gravity, tip_force,
-          tip_moment, tau, _workspace(n))
-    for i in range(n):
-        tau[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
+    inverse_dynamics_into(unpack(params), q, qd, qdd, wrench, make_data(n), tau)
     return tau
 
 
@@ -330,39 +402,9 @@ def inertia_matrix(params, q):
 def forward_dynamics(params, q, qd, tau, wrench):
     """qdd = B^-1 (tau - N) by Cholesky, (n,) rad/s^2 (paper eq. 32)."""
     n = q.shape[0]
-    rot, pos = _geometry(params, q)
-    work = _workspace(n)
-    bias = np.empty(n)
-    _bias(params, q, qd, wrench, rot, pos, work, bias)
-    b = np.empty((n, n))
-    _inertia_from_frames(params, _frames_from_geometry(rot, pos), b)
-    rhs = tau - bias
-    # Cholesky B = L L^T, then two triangular solves
-    low = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            acc = b[i, j]
-            for k in range(j):
-                acc -= low[i, k] * low[j, k]
-            if i == j:
-                if acc <= 0.0:
-                    raise ValueError("inertia matrix is not positive definite")
-                low[i, i] = np.sqrt(acc)
-            else:
-                low[i, j] = acc / low[j, j]
-    y = np.empty(n)
-    for i in range(n):
-        acc = rhs[i]
-        for k in range(i):
-            acc -= low[i, k] * y[k]
-        y[i] = acc / low[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, n):
-            acc -= low[k, i] * x[k]
-        x[i] = acc / low[i, i]
-    return x
+    out = np.empty(n)
+    forward_dynamics_into(unpack(params), q, qd, tau, wrench, make_data(n), out)
+    return out
 
 
 @njit(cache=True)
@@ -374,11 +416,22 @@ def frames(params, q):
 
 @njit(cache=True)
 def _frames_from_geometry(rot, pos):
+    out = np.zeros((rot.shape[0] + 1, 4, 4))
+    _frames_into(rot, pos, out)
+    return out
+
+
+@njit(cache=True)
+def _frames_into(rot, pos, out):
+    """Poses of DH frames 0..n in the base frame into ``out`` (n+1, 4, 4)."""
     n = rot.shape[0]
-    out = np.zeros((n + 1, 4, 4))
     for r in range(4):
-        out[0, r, r] = 1.0
+        for c in range(4):
+            out[0, r, c] = 1.0 if r == c else 0.0
     for i in range(n):
+        out[i + 1, 3, 0] = 0.0
+        out[i + 1, 3, 1] = 0.0
+        out[i + 1, 3, 2] = 0.0
         out[i + 1, 3, 3] = 1.0
         for r in range(3):
             for c in range(3):
@@ -388,7 +441,6 @@ def _frames_from_geometry(rot, pos):
             out[i + 1, r, 3] = out[i, r, 3] + (out[i + 1, r, 0] * pos[i, 0]
                                                + out[i + 1, r, 1] * pos[i, 1]
                                                + out[i + 1, r, 2] * pos[i, 2])
-    return out
 
 
 @njit(cache=True)
@@ -468,8 +520,8 @@ def _cross3(a, b):
 
 @njit(cache=True)
 def inertia_derivative(params, q):
-    """dB/dq, (n, n, n): [k, i, j] = d b_ij / d q_k, from the same Jacobian form as
-    ``_inertia_from_frames`` (compiled twin of ``lagrange.inertia_derivative``).
+    """dB/dq, (n, n, n): [k, i, j] = d b_ij / d q_k, from the Jacobian form of eq. (18)
+    (compiled twin of ``lagrange.inertia_derivative``).
 
     Joint k+1 turns everything carried by frames > k about z_k through O_k: axes get
     z_k x axis, points z_k x (p - O_k), world inertias S W - W S.
@@ -544,3 +596,113 @@ def coriolis(params, q, qd):
                 total += (d_b[k, i, j] + d_b[j, i, k] - d_b[i, j, k]) * qd[k]
             out[i, j] = 0.5 * total
     return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Allocation-free forward and inverse dynamics: the Model/Data split of Pinocchio. ``params``
+# is the model (constant, shared); ``make_data(n)`` the data (every scratch array of one call,
+# made once and reused). The arithmetic is that of the allocating functions above, which call
+# these, so both give the same bits.
+
+
+@njit(cache=True)
+def make_data(n):
+    """Scratch of ``forward_dynamics_into`` / ``inverse_dynamics_into`` for an n-joint model:
+    a tuple of arrays carved from one buffer (one allocation)."""
+    sizes = (9 * n, 3 * n, 16 * (n + 1), 3, 3, 3, 9, 9, n, n, n * n, n * n, n, n, 3 * n,
+             3 * n, 3, 9, 9, n)
+    total = 0
+    for size in sizes:
+        total += size
+    buffer = np.zeros(total)
+    views = []
+    k = 0
+    for size in sizes:
+        views.append(buffer[k:k + size])
+        k += size
+    rot = views[0].reshape((n, 3, 3))
+    pos = views[1].reshape((n, 3))
+    poses = views[2].reshape((n + 1, 4, 4))
+    tip_force, tip_moment, base_accel = views[3], views[4], views[5]
+    total3, step3 = views[6].reshape((3, 3)), views[7].reshape((3, 3))
+    zeros, bias = views[8], views[9]
+    b, low = views[10].reshape((n, n)), views[11].reshape((n, n))
+    y, rhs = views[12], views[13]
+    jp, jo = views[14].reshape((3, n)), views[15].reshape((3, n))
+    centre, world, tmp = views[16], views[17].reshape((3, 3)), views[18].reshape((3, 3))
+    u = views[19]
+    return (rot, pos, poses, _workspace(n), tip_force, tip_moment, base_accel, total3, step3,
+            zeros, bias, b, low, y, rhs, jp, jo, centre, world, tmp, u)
+
+
+@njit(cache=True)
+def unpack(params):
+    """The model of ``pack`` as its tuple of arrays (dh, mass, com, inertia, rotor, ratio,
+    viscous, coulomb, gravity, trig: cos and sin of each alpha (n, 2)), the first argument of
+    the ``_into`` functions: unpacked once per loop, not per call."""
+    n = (params.shape[0] - 3) // 21
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    trig = np.empty((n, 2))
+    for i in range(n):
+        trig[i, 0] = np.cos(dh[i, 1])
+        trig[i, 1] = np.sin(dh[i, 1])
+    return dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, trig
+
+
+@njit(cache=True)
+def forward_dynamics_into(model, q, qd, tau, wrench, data, out):
+    """qdd = B^-1 (tau - N) by Cholesky into ``out`` (n,) rad/s^2 (paper eq. 32), from the
+    ``unpack``-ed model with the scratch ``data`` of ``make_data``: no allocation. Raises
+    ValueError if B is not positive definite."""
+    n = q.shape[0]
+    (rot, pos, poses, work, tip_force, tip_moment, base_accel, total3, step3, zeros, bias, b,
+     low, y, rhs, jp, jo, centre, world, tmp, u) = data
+    _link_rotations_trig(model[0], model[9], q, rot, pos)
+    _frames_into(rot, pos, poses)
+    # R(0, n) is the flange frame's rotation, the same product _tip_wrench forms
+    _wrench_in_frame(poses[n], wrench, tip_force, tip_moment)
+    _bias_into(model, qd, rot, pos, work, bias, tip_force, tip_moment, zeros, base_accel)
+    _inertia_into(model, poses, b, jp, jo, world, tmp, u)
+    for i in range(n):
+        rhs[i] = tau[i] - bias[i]
+    # Cholesky B = L L^T, then two triangular solves
+    for i in range(n):
+        for j in range(i + 1):
+            acc = b[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    raise ValueError("inertia matrix is not positive definite")
+                low[i, i] = np.sqrt(acc)
+            else:
+                low[i, j] = acc / low[j, j]
+    for i in range(n):
+        acc = rhs[i]
+        for k in range(i):
+            acc -= low[i, k] * y[k]
+        y[i] = acc / low[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= low[k, i] * out[k]
+        out[i] = acc / low[i, i]
+
+
+@njit(cache=True)
+def inverse_dynamics_into(model, q, qd, qdd, wrench, data, out):
+    """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out`` (n,) N m
+    (paper eq. 30), from the ``unpack``-ed model with the scratch ``data`` of ``make_data``:
+    no allocation."""
+    n = q.shape[0]
+    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, trig = model
+    rot, pos, work, tip_force, tip_moment, base_accel = (data[0], data[1], data[3], data[4],
+                                                         data[5], data[6])
+    _link_rotations_trig(dh, trig, q, rot, pos)
+    _tip_wrench_into(rot, wrench, tip_force, tip_moment, data[7], data[8])
+    for r in range(3):
+        base_accel[r] = -gravity[r]
+    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
+          tip_moment, out, work)
+    for i in range(n):
+        out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
