@@ -54,10 +54,7 @@ def steps_per_second(fn, repeat: int) -> float:
 def mujoco_loop(robot, scenario, plan, seconds: float):
     import mujoco
 
-    try:  # the URDF generator is moving from arm_motion to arm_model
-        from arm_model.urdf import robot_urdf
-    except ImportError:
-        from arm_motion.urdf import robot_urdf
+    from arm_model.urdf import robot_urdf
     model = mujoco.MjModel.from_xml_string(robot_urdf(robot))
     model.opt.timestep = 0.001
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4

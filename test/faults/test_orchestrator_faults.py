@@ -18,9 +18,9 @@ from arm_ros import contract
 MS = 1_000_000
 
 
-def _arm_motion(out, scenario="pick_place", env=None):
+def _arm_motion(out, scenario="pick_place", env=None, mode="lockstep"):
     cmd = [sys.executable, "-m", "arm_motion", "run", "--scenario", scenario, "--out", str(out),
-           "--quiet", "--no-plots"]
+           "--quiet", "--no-plots", "--mode", mode]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
 
@@ -142,7 +142,9 @@ def test_signal_mid_run_ends_every_child_and_leaves_a_complete_bag(tmp_path, pro
 @pytest.mark.timeout(120)
 def test_recorder_killed_mid_run_fails_the_run_and_the_flushed_data_is_recovered(
         tmp_path, probe, domain_env):
-    run = _arm_motion(tmp_path / "run", env=domain_env)
+    # realtime: sim time is wall time, so 3 s into the run the probe has seen states for
+    # seconds (a lockstep run can reach 3 s of sim time within a second of wall time)
+    run = _arm_motion(tmp_path / "run", env=domain_env, mode="realtime")
     try:
         children = _named_children(run.pid, 4, START_TIMEOUT)
         _await_running(probe, run)

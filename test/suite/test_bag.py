@@ -93,16 +93,17 @@ def test_recover_from_the_shell(tmp_path, capsys):
 
 def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
     bag = tmp_path / "bag"
+    topic = contract.CLOCK_TOPIC.name
     script = textwrap.dedent(f"""
         import os, signal
         from rosbags.typesys import Stores, get_typestore
         from arm_motion.bag import SUITE_TOPICS, BagWriter
         ts = get_typestore(Stores.ROS2_JAZZY)
-        w = BagWriter({str(bag)!r}, {{contract.CLOCK_TOPIC.name: SUITE_TOPICS[contract.CLOCK_TOPIC.name]}})
+        w = BagWriter({str(bag)!r}, {{{topic!r}: SUITE_TOPICS[{topic!r}]}})
         clock = ts.types["rosgraph_msgs/msg/Clock"]
         time = ts.types["builtin_interfaces/msg/Time"]
         for k in range(30):
-            w.write(contract.CLOCK_TOPIC.name, k, ts.serialize_cdr(clock(clock=time(sec=k, nanosec=0)),
+            w.write({topic!r}, k, ts.serialize_cdr(clock(clock=time(sec=k, nanosec=0)),
                                                   "rosgraph_msgs/msg/Clock"))
             if k == 19:
                 w.flush()

@@ -238,7 +238,7 @@ def test_sigterm_closes_the_bag_and_extra_topics_take_their_type(launch, ros_con
     bag_path = tmp_path / "bag"
     # quoted YAML: a ':' inside a flow list would not parse unquoted
     recorder = launch("recorder", parameters={
-        "output": str(bag_path), "topics": '[contract.JOINT_STATES.name, "/extra:std_msgs/msg/String"]'})
+        "output": str(bag_path), "topics": f'["{contract.JOINT_STATES.name}", "/extra:std_msgs/msg/String"]'})
     assert recorder.wait_for_log("recording 2 topics", 20.0), recorder.log_tail()
     _wait_matched({"/extra": publisher})
     sent = [String(data=f"m{k}") for k in range(3)]
@@ -284,7 +284,7 @@ def test_states_of_another_robot_get_no_tf_and_one_warning(launch, ros_context, 
     ({"flush_period": 0.0}, "parameter flush_period: expected a positive number"),
     ({"flush_period": "soon"}, "flush_period"),  # wrong type: rclpy's own message, one line
     ({"topics": '["/a b:std_msgs/msg/String"]'}, "Invalid topic name"),
-    ({"topics": '[contract.TF.name]'}, "parameter topics: /tf is written from /joint_states"),
+    ({"topics": f'["{contract.TF.name}"]'}, "parameter topics: /tf is written from /joint_states"),
     ({"robot_description_file": "nope.yaml"}, "robot_description_file: expected an existing"),
 ])
 def test_bad_parameters_are_one_clear_line(launch, tmp_path, parameters, message):
