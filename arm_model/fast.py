@@ -54,22 +54,12 @@ def _cross(a, b, out):
 @njit(cache=True)
 def _link_rotations(dh, q, rot, pos):
     """rot[i] = R(i-1, i); pos[i] = O(i-1)->O(i) in frame i."""
-    for i in range(q.shape[0]):
-        theta = q[i] + dh[i, 3]
-        ct, st = np.cos(theta), np.sin(theta)
-        ca, sa = np.cos(dh[i, 1]), np.sin(dh[i, 1])
-        rot[i, 0, 0] = ct
-        rot[i, 0, 1] = -st * ca
-        rot[i, 0, 2] = st * sa
-        rot[i, 1, 0] = st
-        rot[i, 1, 1] = ct * ca
-        rot[i, 1, 2] = -ct * sa
-        rot[i, 2, 0] = 0.0
-        rot[i, 2, 1] = sa
-        rot[i, 2, 2] = ca
-        pos[i, 0] = dh[i, 0]
-        pos[i, 1] = dh[i, 2] * sa
-        pos[i, 2] = dh[i, 2] * ca
+    n = q.shape[0]
+    trig = np.empty((n, 2))
+    for i in range(n):
+        trig[i, 0] = np.cos(dh[i, 1])
+        trig[i, 1] = np.sin(dh[i, 1])
+    _link_rotations_trig(dh, trig, q, rot, pos)
 
 
 @njit(cache=True)
