@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 
 import numpy as np
 
@@ -264,6 +266,10 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    # Ctrl-C is KeyboardInterrupt even when the parent ignores SIGINT (a job started in the
+    # background by a non-interactive shell inherits SIG_IGN, which Python then keeps)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         _select_interfaces(args)
         return args.func(args)
