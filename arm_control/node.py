@@ -110,14 +110,12 @@ class ControllerNode(SuiteNode):
         rate, mode = self.values["rate_hz"], self.values["loop_mode"]
         robot = self.core.robot
         names = robot.joint_names
-        texts = []
-        if law == "pdg":
-            texts += [f"kv[{i}]: {names[i]} has Kv T / B_ii = {ratio:.3g} >= {bound:g} at "
-                      f"{rate:g} Hz {mode}: sampled PD+G will diverge on this joint (lower kv, "
-                      f"raise the rate, or use ctc)"
-                      for i, ratio, bound in sampled_pd_bounds(robot, np.zeros(robot.n), kv,
-                                                               rate, mode)]
-        flagged = {int(t[3:t.index("]")]) for t in texts}
+        pd_bounds = sampled_pd_bounds(robot, np.zeros(robot.n), kv, rate, mode) \
+            if law == "pdg" else []
+        texts = [f"kv[{i}]: {names[i]} has Kv T / B_ii = {ratio:.3g} >= {bound:g} at {rate:g} Hz "
+                 f"{mode}: sampled PD+G will diverge on this joint (lower kv, raise the rate, or "
+                 f"use ctc)" for i, ratio, bound in pd_bounds]
+        flagged = {i for i, _, _ in pd_bounds}
         texts += [f"kp, kv[{i}]: {names[i]}'s sampled {law} loop has spectral radius {radius:.4g} "
                   f"> 1 at {rate:g} Hz {mode} (kp {kp[i]:g}, kv {kv[i]:g}): it would diverge"
                   for i, radius in unstable_joints(robot, law, kp, kv, rate, mode)

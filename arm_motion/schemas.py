@@ -10,22 +10,11 @@ import textwrap
 from arm_control.parameters import SCHEMA as CONTROLLER
 from arm_planner.parameters import SCHEMA as PLANNER
 from arm_ros import contract
-from arm_ros.params import Param, Schema, markdown_table
+from arm_ros.params import Schema, markdown_table, yaml_text
 from arm_sim.parameters import SCHEMA as SIMULATOR
 
 SCHEMAS: dict[str, Schema] = {contract.PLANNER: PLANNER, contract.CONTROLLER: CONTROLLER,
                               contract.SIMULATOR: SIMULATOR}
-
-
-def _yaml_value(param: Param) -> str:
-    value = param.default
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '""' if value == "" else value
-    if isinstance(value, list):
-        return "[" + ", ".join(str(x) for x in value) + "]"
-    return repr(value)
 
 
 def gains_yaml() -> str:
@@ -44,7 +33,7 @@ def gains_yaml() -> str:
                      "run time" if param.runtime else ""]
             text = "; ".join(x for x in [param.description, *notes] if x)
             lines += textwrap.wrap(text, 96, initial_indent="    # ", subsequent_indent="    #   ")
-            lines.append(f"    {param.name}: {_yaml_value(param)}")
+            lines.append(f"    {param.name}: {yaml_text(param.default)}")
     return "\n".join(lines) + "\n"
 
 

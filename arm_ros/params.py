@@ -190,17 +190,18 @@ def markdown_table(schema: Schema) -> str:
     rows = ["| parameter | type | default | unit | range | run time | meaning |",
             "|---|---|---|---|---|---|---|"]
     for p in schema:
-        default = _yaml_text(p.default)
+        default = yaml_text(p.default)
         rows.append(f"| `{p.name}` | {p.kind} | `{default}` | {p.unit} | {p.range_text()} | "
                     f"{'yes' if p.runtime else 'no'} | {p.description} |")
     return "\n".join(rows)
 
 
-def _yaml_text(value) -> str:
+def yaml_text(value) -> str:
+    """A default as the parameter files and the README write it."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return f'"{value}"' if value == "" else value
     if isinstance(value, list):
-        return "[" + ", ".join(_yaml_text(v) for v in value) + "]"
+        return "[" + ", ".join(yaml_text(v) for v in value) + "]"
     return repr(value)

@@ -65,3 +65,44 @@ def test_sampling_bound_of_the_default_arm(robot):
         assert ratio == pytest.approx(60.0 * 0.002 / b[i]) and bound == 1.0
     # the same gains in lockstep at 500 Hz are within a < 2
     assert sampled_pd_bounds(robot, q, np.full(6, 60.0), 500.0, "lockstep") == []
+
+
+def test_sampled_spectral_radius_agrees_with_jurys_test(rng):
+    # a double integrator under PD with the torque held over T: by Jury's test (worked out by
+    # hand for z^2 - (2 - Kp T^2/2 - Kv T) z + (1 - Kv T + Kp T^2/2)) it is stable exactly
+    # when Kv T < 2 and Kp T < 2 Kv (Kp > 0)
+    from arm_control.laws import sampled_spectral_radius
+    period = 1e-3
+    checked = 0
+    for _ in range(2000):
+        kp, kv = rng.uniform(1.0, 3e5), rng.uniform(0.0, 2500.0)
+        margins = (2.0 - kv * period, 2.0 * kv - kp * period)
+        if min(abs(m) for m in margins) < 1e-3:
+            continue  # too close to the boundary to call
+        stable = min(margins) > 0.0
+        radius = sampled_spectral_radius([kp], [kv], [1.0], 1.0 / period, "lockstep")[0]
+        assert (radius < 1.0) == stable, (kp, kv, radius)
+        checked += 1
+    assert checked > 1500
+
+
+def test_sampled_spectral_radius_with_one_period_of_delay_predicts_the_simulated_loop(rng):
+    # realtime: u_k acts over period k + 1; simulate the recursion itself and compare growth
+    from arm_control.laws import sampled_spectral_radius
+    period, mass = 1e-3, 0.2
+    for kp, kv in [(900.0, 60.0), (900.0, 190.0), (900.0, 210.0), (5.0e4, 150.0), (1e5, 60.0)]:
+        radius = sampled_spectral_radius([kp], [kv], [mass], 1.0 / period, "realtime")[0]
+        x, v, u_late = 1e-3, 0.0, 0.0
+        trace = []
+        for _ in range(1200):
+            u = -(kp * x + kv * v)
+            x, v = x + period * v + period ** 2 / 2 * u_late / mass, v + period * u_late / mass
+            u_late = u
+            trace.append(abs(x))
+        # the envelope over the last 200 steps against the one before: the radius's power
+        rate = (max(trace[1000:]) / max(trace[800:1000])) ** (1.0 / 200)
+        assert rate == pytest.approx(radius, rel=2e-3), (kp, kv)
+        assert (rate > 1.0) == (radius > 1.0)
+    # Kp -> 0: the known bound Kv T / m < 1 of sampled_pd_bounds
+    assert sampled_spectral_radius([1e-9], [0.99 * mass / period], [mass], 1e3, "realtime")[0] < 1
+    assert sampled_spectral_radius([1e-9], [1.01 * mass / period], [mass], 1e3, "realtime")[0] > 1
