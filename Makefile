@@ -31,7 +31,7 @@ test: $(STAMP) browser
 
 # Every ROS-free test (model, planner, control, sim, metrics, architecture): under a minute
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not ros"
+	$(PY) -m pytest -q -m "not slow"
 
 # The viewer's browser test (test/suite/test_view.py) needs Debian's chromium: installed here
 # when missing and we are root; otherwise the test is skipped and says why.

@@ -13,10 +13,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "nodes"))
 
 
 # Tests that start ROS nodes, processes of the suite or a colcon build: `make test` runs them,
-# `make test-fast` (-m "not ros") does not.
+# `make test-fast` (-m "not slow") does not.
 _ROS_FIXTURES = {"launch", "probe", "ros_context", "ros_domain", "domain_env"}
 _ROS_FOLDERS = {"nodes", "faults"}
-_SLOW_FILES = {"test_colcon.py", "test_view.py"}  # a build; runs, viewers and chromium
+# a build; runs, viewers and chromium; a Dask scheduler and workers
+_SLOW_FILES = {"test_colcon.py", "test_view.py", "test_cluster.py"}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -24,7 +25,7 @@ def pytest_collection_modifyitems(config, items):
         path = Path(str(item.fspath))
         if (_ROS_FIXTURES & set(getattr(item, "fixturenames", ())) or path.parent.name in
                 _ROS_FOLDERS or path.name in _SLOW_FILES):
-            item.add_marker(pytest.mark.ros)
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

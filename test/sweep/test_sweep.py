@@ -161,6 +161,7 @@ def test_diverging_and_raising_runs_are_rows_with_their_reason(tmp_path):
     assert rows[0]["error"] == "" and rows[0]["steps"] == 51
 
 
+@pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_local_cluster_rows_equal_serial_rows_bit_for_bit(tmp_path):
     path = write_spec(tmp_path / "s.yaml", SMALL)
     sweeps.sweep(path, tmp_path / "serial", workers=0, progress=False)
@@ -181,6 +182,7 @@ def test_an_existing_table_needs_resume(tmp_path, capsys):
     assert code == 0 and "0 runs done (8 already there)" in text.out
 
 
+@pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_ctrl_c_leaves_a_readable_partial_table_and_resume_completes_it(tmp_path):
     # continuous hold and 4 substeps: slow enough runs that the interrupt comes mid-sweep
     spec = {"base": {"scenario": "step", "law": "ctc", "duration": 0.25, "hold": "continuous",
@@ -271,6 +273,7 @@ def test_report_of_a_sampled_study_draws_each_axis_and_the_map(tmp_path, capsys)
         assert (out / name).stat().st_size > 10_000
 
 
+@pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_ctrl_c_on_the_local_cluster_ends_every_worker_and_keeps_the_table(tmp_path):
     import psutil
     spec = {"base": {"scenario": "step", "law": "ctc", "duration": 0.5, "hold": "continuous",
