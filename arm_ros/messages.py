@@ -147,3 +147,21 @@ def joint_positions(msg, model: list[str]) -> tuple[np.ndarray, float]:
     if not np.all(np.isfinite(q)):
         raise MessageError(f"non-finite joint positions {q.tolist()}")
     return q, seconds(msg.header.stamp)
+
+
+def tf_msg(transforms, stamp):
+    """A tf2_msgs/TFMessage of (joint, parent, child, 4x4 parent <- child) transforms, all
+    stamped ``stamp`` (a builtin_interfaces Time); tf2_msgs is imported here, where it is
+    installed (a ROS 2 install)."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+    msg = TFMessage()
+    for _, parent, child, matrix in transforms:
+        item = TransformStamped(child_frame_id=child)
+        item.header.stamp, item.header.frame_id = stamp, parent
+        x, y, z, w = Rotation.from_matrix(matrix[:3, :3]).as_quat()
+        t, r = item.transform.translation, item.transform.rotation
+        t.x, t.y, t.z = matrix[:3, 3].tolist()
+        r.x, r.y, r.z, r.w = float(x), float(y), float(z), float(w)
+        msg.transforms.append(item)
+    return msg

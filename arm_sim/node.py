@@ -32,7 +32,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from arm_model.paths import ConfigFileNotFound
 from arm_model.urdf import joint_transforms, robot_urdf
-from arm_ros import contract
+from arm_ros import contract, messages
 from arm_ros.node import (EXIT_FAILURE, POLL, ReasonLog, StartupError, SuiteNode, entry_point,
                           load_robot)
 from arm_sim.disturbance import Disturbance, FlangeWrench, InputError
@@ -113,26 +113,13 @@ class Simulator(SuiteNode):
     def _tf_publisher(self, robot):
         """(publisher, message builder) of live /tf, or None where tf2_msgs is missing."""
         try:
-            from geometry_msgs.msg import TransformStamped
             from tf2_msgs.msg import TFMessage
         except ImportError:
             self.log.info("publish_tf: tf2_msgs is not installed (a ROS 2 install has it), so "
                           "/tf is not published live; a run's recorder writes it into the bag")
             return None
-        from scipy.spatial.transform import Rotation
-
-        def message(q, stamp):
-            msg = TFMessage()
-            for joint in joint_transforms(robot, q):
-                item = TransformStamped(child_frame_id=joint.child)
-                item.header.stamp, item.header.frame_id = stamp, joint.parent
-                x, y, z, w = Rotation.from_matrix(joint.transform[:3, :3]).as_quat()
-                t, r = item.transform.translation, item.transform.rotation
-                t.x, t.y, t.z = joint.transform[:3, 3].tolist()
-                r.x, r.y, r.z, r.w = float(x), float(y), float(z), float(w)
-                msg.transforms.append(item)
-            return msg
-        return self.publisher(contract.TF, TFMessage), message
+        return self.publisher(contract.TF, TFMessage), (
+            lambda q, stamp: messages.tf_msg(joint_transforms(robot, q), stamp))
 
     # -- messages -----------------------------------------------------------
     def _on_command(self, msg):
