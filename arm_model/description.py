@@ -180,12 +180,18 @@ def parse_description(data: Any, source: str = "<robot description>") -> tuple[s
 
 def read_yaml(path: str | Path) -> Any:
     """Read a YAML file, turning I/O and syntax errors into DescriptionError."""
+    return read_yaml_text(path)[1]
+
+
+def read_yaml_text(path: str | Path) -> tuple[str, Any]:
+    """(the text, the data) of a YAML file; DescriptionError naming the file on an I/O or
+    syntax error. The one YAML reader of the suite."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise DescriptionError(f"{path}: cannot read file ({exc.strerror})") from None
     try:
-        return yaml.safe_load(text)
+        return text, yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise DescriptionError(f"{path}: not valid YAML ({exc})".replace("\n", " ")) from None

@@ -56,7 +56,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 LAWS = ("ctc", "pdg")
 SPLINES = ("clamped", "natural")
@@ -233,17 +232,12 @@ def _sample_points(sample: dict) -> list[dict]:
 
 def load_spec(path: str | Path) -> Spec:
     """Read and validate a spec file; raises SpecError (one line naming file and key)."""
-    path = Path(path)
-    source = str(path)
+    from arm_model.description import DescriptionError, read_yaml_text
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SpecError(f"{source}: cannot read file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{source}: not valid YAML ({exc})".replace("\n", " ")) from None
-    return parse_spec(data, source, text)
+        text, data = read_yaml_text(path)
+    except DescriptionError as error:
+        raise SpecError(str(error)) from None
+    return parse_spec(data, str(path), text)
 
 
 def parse_spec(data, source: str = "<spec>", text: str = "") -> Spec:
