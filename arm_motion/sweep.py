@@ -57,9 +57,9 @@ from typing import Any
 
 import numpy as np
 
-LAWS = ("ctc", "pdg")
-SPLINES = ("clamped", "natural")
-HOLDS = ("zoh", "continuous")
+from arm_control.laws import LAWS
+from arm_motion.orchestrator import HOLDS
+from arm_planner.spline import SPLINE_TYPES as SPLINES
 MODES = ("lockstep", "realtime")
 DISTURBANCES = ("none", "step", "sine", "noise")
 METHODS = ("sobol", "lhs")
