@@ -245,7 +245,7 @@ def test_b5_realtime_says_when_it_falls_behind_and_sums_up_the_run(launch, probe
     states, simulator, controller = _loop(
         launch, probe, {"mode": "realtime", "rate_hz": 20_000.0,
                         "initial_positions": [0.0] * 6, "stats_file": str(stats),
-                        "duration": 1.0},
+                        "duration": 2.0},  # 40,000 periods: > 2 s of wall time, one window
         {"loop_mode": "realtime", "rate_hz": 20_000.0})
     assert probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 60.0)
     assert_clean_exit(simulator)
