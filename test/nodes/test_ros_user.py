@@ -47,8 +47,10 @@ class ParameterService:
             assert client.wait_for_service(timeout_sec=START_TIMEOUT), node
 
     def _call(self, kind, request):
+        # a node serves its parameters once it spins, after its start-up (a first numba load
+        # on a busy machine can take seconds)
         future = self.clients[kind].call_async(request)
-        assert self.probe.spin_until(future.done, 10.0)
+        assert self.probe.spin_until(future.done, START_TIMEOUT), self.node
         return future.result()
 
     def dump(self) -> dict:
