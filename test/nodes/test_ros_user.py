@@ -47,11 +47,15 @@ class ParameterService:
             assert client.wait_for_service(timeout_sec=START_TIMEOUT), node
 
     def _call(self, kind, request):
-        # a node serves its parameters once it spins, after its start-up (a first numba load
-        # on a busy machine can take seconds)
-        future = self.clients[kind].call_async(request)
-        assert self.probe.spin_until(future.done, START_TIMEOUT), self.node
-        return future.result()
+        """As ros2 param does it, once more when no answer came: a node serves its parameters
+        once it spins, after its start-up, and Fast DDS drops a response sent before the
+        server has matched the client's response reader ("failed to send response")."""
+        for _ in range(4):
+            future = self.clients[kind].call_async(request)
+            if self.probe.spin_until(future.done, START_TIMEOUT / 4):
+                return future.result()
+            self.clients[kind].remove_pending_request(future)
+        raise AssertionError(f"{self.node}: no answer to {kind.__name__} in {START_TIMEOUT} s")
 
     def dump(self) -> dict:
         """{name: value} as ``ros2 param dump`` builds it (list, then get of every name)."""
