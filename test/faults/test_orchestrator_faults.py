@@ -149,7 +149,11 @@ def test_recorder_killed_mid_run_fails_the_run_and_the_flushed_data_is_recovered
         children = _named_children(run.pid, 4, START_TIMEOUT)
         _await_running(probe, run)
         seen = Seen(probe)
-        assert probe.spin_until(lambda: seen.latest() >= 3000 * MS, START_TIMEOUT + 30.0)
+        # the probe has received states for 2.5 s of wall time (its own reader is discovered
+        # some time into the run), so > 1 s of them are older than the last flush before the kill
+        assert probe.spin_until(lambda: seen.items and time.monotonic() - seen.items[0][0] >= 2.5,
+                                START_TIMEOUT + 30.0)
+        assert run.poll() is None, "the run ended before the kill"
         os.kill(children["recorder"], signal.SIGKILL)
         killed_at = time.monotonic()
         _, stderr = run.communicate(timeout=30.0)
