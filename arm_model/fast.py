@@ -246,13 +246,20 @@ def _bias_into(model, qd, rot, pos, work, out, tip_force, tip_moment, zeros, bas
     """``_bias`` from the unpacked model, given the flange wrench in the flange frame
     (tip_force, tip_moment (3,)) and scratch: zeros (n,) (must hold zeros: the qdd of the
     bias), base_accel (3,)."""
+    _rnea_friction(model, rot, pos, qd, zeros, tip_force, tip_moment, base_accel, out, work)
+
+
+@njit(cache=True)
+def _rnea_friction(model, rot, pos, qd, qdd, tip_force, tip_moment, base_accel, out, work):
+    """Newton-Euler with gravity and the flange wrench, plus Fv qd + Fs sgn(qd), into ``out``
+    (n,) N m, from the unpacked model and the link geometry (rot, pos)."""
     n = qd.shape[0]
     dh, mass, com, inertia, rotor, ratio = model[0], model[1], model[2], model[3], model[4], \
         model[5]
     viscous, coulomb, gravity = model[6], model[7], model[8]
     for r in range(3):
         base_accel[r] = -gravity[r]
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, zeros, base_accel, tip_force,
+    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
           tip_moment, out, work)
     for i in range(n):
         out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
@@ -684,15 +691,8 @@ def inverse_dynamics_into(model, q, qd, qdd, wrench, data, out):
     """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out`` (n,) N m
     (paper eq. 30), from the ``unpack``-ed model with the scratch ``data`` of ``make_data``:
     no allocation."""
-    n = q.shape[0]
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, trig = model
     rot, pos, work, tip_force, tip_moment, base_accel = (data[0], data[1], data[3], data[4],
                                                          data[5], data[6])
-    _link_rotations_trig(dh, trig, q, rot, pos)
+    _link_rotations_trig(model[0], model[9], q, rot, pos)
     _tip_wrench_into(rot, wrench, tip_force, tip_moment, data[7], data[8])
-    for r in range(3):
-        base_accel[r] = -gravity[r]
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
-          tip_moment, out, work)
-    for i in range(n):
-        out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
+    _rnea_friction(model, rot, pos, qd, qdd, tip_force, tip_moment, base_accel, out, work)
