@@ -23,6 +23,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# The pieces of one dynamics call are inlined (numba IR) into it: the call boundaries between
+# them, which pass the model and data tuples of arrays, cost more than their arithmetic
+# (measured: forward dynamics 2.0 us with them, 0.83 us inlined; Newton-Euler 0.18 us, 0.84 us
+# behind its two wrappers). The public ``*_into`` calls stay boundaries: inlining them at the
+# closed loop's nine call sites took its first compilation from 23 s to 157 s, for no gain.
+kernel = njit(cache=True, inline="always")
+
 
 def lumped_links(joints) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Link i plus the stator of motor i+1 (a point mass at O_i): (mass, com, inertia) arrays."""
@@ -44,13 +51,6 @@ def lumped_links(joints) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mass, com, tensor
 
 
-@njit(cache=True, fastmath=False)
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
 @njit(cache=True)
 def _link_rotations(dh, q, rot, pos):
     """rot[i] = R(i-1, i); pos[i] = O(i-1)->O(i) in frame i."""
@@ -62,7 +62,7 @@ def _link_rotations(dh, q, rot, pos):
     _link_rotations_trig(dh, trig, q, rot, pos)
 
 
-@njit(cache=True)
+@kernel
 def _link_rotations_trig(dh, trig, q, rot, pos):
     """``_link_rotations`` with cos and sin of each alpha given, trig (n, 2)."""
     for i in range(q.shape[0]):
@@ -100,7 +100,7 @@ def _workspace(n):
     return w, wd, acc, ac, spin_rate, rotor_moment, vectors
 
 
-@njit(cache=True)
+@kernel
 def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
           tip_moment, tau, work):
     """Newton-Euler recursion given precomputed rotations.
@@ -187,7 +187,7 @@ def _tip_wrench(rot, wrench, tip_force, tip_moment):
     _tip_wrench_into(rot, wrench, tip_force, tip_moment, np.empty((3, 3)), np.empty((3, 3)))
 
 
-@njit(cache=True)
+@kernel
 def _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step):
     """``_tip_wrench`` with its two (3, 3) scratch matrices given."""
     n = rot.shape[0]
@@ -205,7 +205,7 @@ def _tip_wrench_into(rot, wrench, tip_force, tip_moment, total, step):
     _wrench_in_frame(total, wrench, tip_force, tip_moment)
 
 
-@njit(cache=True)
+@kernel
 def _wrench_in_frame(rotation, wrench, tip_force, tip_moment):
     """R^T f, R^T m of a base-frame wrench (6,), R (3, 3) or wider the frame's orientation."""
     for r in range(3):
@@ -222,7 +222,7 @@ def pack(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity) -> np.
                                                  coulomb, gravity)]).astype(float)
 
 
-@njit(cache=True)
+@kernel
 def _unpack(params, n):
     k = 0
     dh = params[k:k + 4 * n].reshape((n, 4))
@@ -241,7 +241,7 @@ def _unpack(params, n):
     return dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity
 
 
-@njit(cache=True)
+@kernel
 def _bias_into(model, qd, rot, pos, work, out, tip_force, tip_moment, zeros, base_accel):
     """``_bias`` from the unpacked model, given the flange wrench in the flange frame
     (tip_force, tip_moment (3,)) and scratch: zeros (n,) (must hold zeros: the qdd of the
@@ -249,7 +249,7 @@ def _bias_into(model, qd, rot, pos, work, out, tip_force, tip_moment, zeros, bas
     _rnea_friction(model, rot, pos, qd, zeros, tip_force, tip_moment, base_accel, out, work)
 
 
-@njit(cache=True)
+@kernel
 def _rnea_friction(model, rot, pos, qd, qdd, tip_force, tip_moment, base_accel, out, work):
     """Newton-Euler with gravity and the flange wrench, plus Fv qd + Fs sgn(qd), into ``out``
     (n,) N m, from the unpacked model and the link geometry (rot, pos)."""
@@ -265,7 +265,7 @@ def _rnea_friction(model, rot, pos, qd, qdd, tip_force, tip_moment, base_accel, 
         out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
 
 
-@njit(cache=True)
+@kernel
 def _point_jacobian(poses, count, point, out):
     """Linear-velocity Jacobian columns z_j x (point - O_j) of a point moved by the first
     ``count`` joints, into out[:3, :count] (base frame)."""
@@ -287,7 +287,7 @@ def _inertia_from_frames(params, poses, out):
                   np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
 
 
-@njit(cache=True)
+@kernel
 def _inertia_into(model, poses, out, momentum, angular, world, tmp, u):
     """B(q) of eq. (18) by composite rigid bodies, into ``out`` (n, n) kg m^2: the bodies'
     sum of ``_inertia_into`` regrouped, ~2x fewer operations.
@@ -418,7 +418,7 @@ def _frames_from_geometry(rot, pos):
     return out
 
 
-@njit(cache=True)
+@kernel
 def _frames_into(rot, pos, out):
     """Poses of DH frames 0..n in the base frame into ``out`` (n+1, 4, 4)."""
     n = rot.shape[0]

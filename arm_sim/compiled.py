@@ -34,7 +34,7 @@ def step_times(count: int, rate_hz: float) -> np.ndarray:
     return whole.astype(float) + rest.astype(float) / 1e9
 
 
-@njit(cache=True)
+@fast.kernel
 def _clip(x, limit):
     if x > limit:
         return limit
@@ -43,7 +43,7 @@ def _clip(x, limit):
     return x
 
 
-@njit(cache=True)
+@fast.kernel
 def _sample(times, positions, table, t, q_d, qd_d, qdd_d):
     """JointTrajectory.sample at t s from its start into q_d, qd_d, qdd_d (n,)."""
     m = times.shape[0]
@@ -77,7 +77,7 @@ def _sample(times, positions, table, t, q_d, qd_d, qdd_d):
             qdd_d[j - 2 * n] = value
 
 
-@njit(cache=True)
+@fast.kernel
 def _wrench_at(t, wrench, start, stop, out):
     """FlangeWrench.at(t) into out (6,)."""
     on = not (t < start or (stop != 0.0 and t >= stop))
