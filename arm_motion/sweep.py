@@ -596,26 +596,29 @@ def read_results(out: str | Path):
 
 def group_runs(todo: list[tuple[int, dict]], workers: int, steps_per_task: int = 300_000,
                least_steps: int = 30_000):
-    """Runs in tasks of at most about ``steps_per_task`` plant steps (a few seconds of work),
+    """Runs in tasks of about ``steps_per_task`` plant steps at most (a few seconds of work),
     smaller while that leaves fewer than 16 tasks per worker (so the last tasks balance
-    across workers), but never under ``least_steps`` (~0.3 s at 100,000 steps/s: Dask's ~7 ms
-    per task is then ~2 %, see bench/sweep.py)."""
+    across workers), but on average not under ``least_steps`` (~0.2 s at 170,000 steps/s:
+    Dask's ~5 ms per task is then ~3 %, see bench/sweep.py). The task count is a multiple of
+    ``workers`` and the runs, in order, are cut into tasks of equal cost to within one run:
+    with 13 equal tasks on 2 workers one would do 7 while the other waits."""
     def cost(run):
         duration = run["duration"] or 6.0
         return duration * run["rate_hz"] * run["substeps"] * (4 if run["hold"] == "continuous"
                                                                else 1)
-    total = sum(cost(run) for _, run in todo)
-    target = max(min(steps_per_task, total / (16 * max(workers, 1))), least_steps)
-    tasks, current, acc = [], [], 0.0
-    for item in todo:
-        current.append(item)
-        acc += cost(item[1])
-        if acc >= target:
-            tasks.append(current)
-            current, acc = [], 0.0
-    if current:
-        tasks.append(current)
-    return tasks
+    if not todo:
+        return []
+    costs = [cost(run) for _, run in todo]
+    total = sum(costs)
+    target = max(min(steps_per_task, total / (16 * workers)), least_steps)
+    count = min(workers * max(1, int(total // (target * workers))), len(todo))
+    tasks = [[] for _ in range(count)]
+    done = 0.0
+    for item, run_cost in zip(todo, costs):
+        middle = done + 0.5 * run_cost  # a run goes where the middle of its cost falls
+        tasks[min(int(middle / total * count), count - 1)].append(item)
+        done += run_cost
+    return [task for task in tasks if task]
 
 
 @dataclass

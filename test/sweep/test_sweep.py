@@ -171,6 +171,40 @@ def test_local_cluster_rows_equal_serial_rows_bit_for_bit(tmp_path):
     assert cluster == serial
 
 
+def _runs(costs):
+    """(index, run) items whose plant steps are ``costs`` (a 1 kHz run of cost / 1000 s, or a
+    continuous-hold run, which steps its law four times a period)."""
+    items = []
+    for index, steps in enumerate(costs):
+        hold = "continuous" if index % 3 == 2 else "zoh"
+        duration = steps / 1000.0 / (4 if hold == "continuous" else 1)
+        items.append((index, {"duration": duration, "rate_hz": 1000.0, "substeps": 1,
+                              "hold": hold}))
+    return items
+
+
+@pytest.mark.parametrize("costs, workers", [([5700] * 64, 2), ([5700] * 64, 3),
+                                            ([2000, 24000, 6000, 500] * 40, 2),
+                                            ([6000] * 5000, 2), ([6000] * 3, 2)])
+def test_tasks_hold_every_run_once_in_order_and_balance_the_workers(costs, workers):
+    items = _runs(costs)
+    tasks = sweeps.group_runs(items, workers)
+    assert [index for task in tasks for index, _ in task] == list(range(len(costs)))
+    assert all(tasks)
+    loads = [sum(costs[index] for index, _ in task) for task in tasks]
+    if len(costs) >= workers:
+        assert len(tasks) % workers == 0  # no worker left waiting for a last odd task
+    assert max(loads) - min(loads) <= 2 * max(costs)  # equal cost to within a run each side
+    if sum(costs) >= 30_000 * workers:
+        assert sum(loads) / len(loads) >= 30_000  # Dask's cost per task stays small
+    assert max(loads) <= 300_000 + 2 * max(costs)
+    assert len(tasks) >= min(16 * workers, sum(costs) // 300_000)
+
+
+def test_no_runs_make_no_task():
+    assert sweeps.group_runs([], 2) == []
+
+
 def test_an_existing_table_needs_resume(tmp_path, capsys):
     path = write_spec(tmp_path / "s.yaml", SMALL)
     out = tmp_path / "out"
