@@ -327,21 +327,27 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
 
 
 @njit(cache=True)
-def flange_errors(model, q, q_d):
+def flange_errors(params, q, q_d):
     """Per sample, |p_d - p| (N,) m and the angle of R_d^T R (N,) rad of the flange (DH frame
     n, base frame): the compiled twin of ``arm_motion.metrics.cartesian_errors``.
-    q, q_d: (N, n) rad."""
-    count = q.shape[0]
+    params: ``fast.pack`` of the model; q, q_d: (N, n) rad."""
+    count, n = q.shape
+    model = fast.unpack(params)
+    rot, pos = np.empty((n, 3, 3)), np.empty((n, 3))
+    actual, wanted = np.empty((n + 1, 4, 4)), np.empty((n + 1, 4, 4))
     position = np.empty(count)
     orientation = np.empty(count)
+    r = np.empty((3, 3))  # R_d^T R
     for k in range(count):
-        pose = fast.frames(model, q[k].copy())[-1]
-        desired = fast.frames(model, q_d[k].copy())[-1]
+        fast._link_rotations_trig(model[0], model[9], q[k], rot, pos)
+        fast._frames_into(rot, pos, actual)
+        fast._link_rotations_trig(model[0], model[9], q_d[k], rot, pos)
+        fast._frames_into(rot, pos, wanted)
+        pose, desired = actual[n], wanted[n]
         dx = desired[0, 3] - pose[0, 3]
         dy = desired[1, 3] - pose[1, 3]
         dz = desired[2, 3] - pose[2, 3]
         position[k] = np.sqrt(dx * dx + dy * dy + dz * dz)
-        r = np.empty((3, 3))  # R_d^T R
         for i in range(3):
             for j in range(3):
                 r[i, j] = (desired[0, i] * pose[0, j] + desired[1, i] * pose[1, j]
