@@ -198,8 +198,9 @@ def bench_sweep(args) -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "spec.yaml"
         path.write_text(yaml.safe_dump(spec))
+        runs = sweeps.load_spec(path).runs()
         sweeps._warm()
-        sweeps._preflight(sweeps.load_spec(path).runs())  # plans once, outside either timing
+        sweeps._preflight(runs)  # plans once per process, outside either timing
         start = time.perf_counter()
         serial = sweeps.sweep(path, Path(folder) / "serial", workers=0, progress=False)
         serial_s = time.perf_counter() - start
@@ -207,6 +208,7 @@ def bench_sweep(args) -> None:
         start = time.perf_counter()
         with sweeps.local_cluster(2) as cluster, Client(cluster) as client:
             client.run(sweeps._warm)
+            client.run(sweeps._preflight, runs)
             startup_s = time.perf_counter() - start
             # Dask's own cost per task: round trips of tasks that do nothing, 2 in flight
             count = 400
