@@ -277,8 +277,14 @@ def test_b7_the_readme_ros2_run_recipe_starts_the_arm_where_the_scenario_starts(
     simulator = launch("simulator", params_file=GAINS)
     assert probe.spin_until(lambda: "trajectory accepted" in log_text(controller),
                             START_TIMEOUT), controller.log_tail()
-    # the arm follows the pick and place from where it starts: no far first point, no step
-    assert probe.spin_until(lambda: len({stamp_ns(m) for m in states}) > 1500, START_TIMEOUT)
+    # the arm follows the pick and place from where it starts: no far first point, no step.
+    # The probe's two readers are matched when discovery gets to them (seconds apart in a
+    # loaded run), so wait for 1500 periods seen on both topics.
+    def both_seen() -> bool:
+        if min(len(states), len(references)) <= 1500:
+            return False
+        return len({stamp_ns(m) for m in states} & {stamp_ns(r) for r in references}) > 1500
+    assert probe.spin_until(both_seen, START_TIMEOUT), (len(states), len(references))
     log = log_text(controller)
     assert "from the measured position" not in log, log
     by_stamp = {stamp_ns(m): m for m in states}
