@@ -708,10 +708,14 @@ def sweep(spec_path: str | Path, out: str | Path, *, scheduler: str | None = Non
 def local_cluster(workers: int):
     """A Dask LocalCluster of ``workers`` processes of one thread, every server of it (the
     scheduler, the workers, their HTTP endpoints) on 127.0.0.1 and free ports."""
+    import dask
     from dask.distributed import LocalCluster
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        host="127.0.0.1", scheduler_port=0, dashboard_address="127.0.0.1:0",
-                        worker_dashboard_address="127.0.0.1:0", silence_logs=50)
+    # the workers' statistical profiler samples their stacks every 10 ms: 2-3 % of a
+    # sweep's time (bench/sweep.py), for a profile that nobody reads here
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", scheduler_port=0, dashboard_address="127.0.0.1:0",
+                            worker_dashboard_address="127.0.0.1:0", silence_logs=50)
 
 
 def _task_key(task) -> str:
