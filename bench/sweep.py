@@ -9,8 +9,8 @@
    armature, RK4 at 1 ms, PD + bias torque computed in Python each step).
 2. Forward dynamics per call: ours inside the compiled loop (``fast.forward_dynamics_into``),
    ours from Python (``Robot.forward_dynamics``), Pinocchio's ``aba`` from Python.
-3. Sweep runs/s: serially and on a LocalCluster of 2 worker processes, and the per-task
-   overhead of the Dask engine.
+3. Sweep runs/s: serially and on a LocalCluster of 2 worker processes, the best of 3 sweeps
+   each, and the per-task overhead of the Dask engine.
 
 Every figure is printed with the load average: the machine is shared.
 """
@@ -193,18 +193,24 @@ def bench_sweep(args) -> None:
     spec = {"base": {"scenario": "pick_place", "spline": "clamped"}, "grid": {"law": ["ctc", "pdg"]},
             "sample": {"method": "lhs", "n": half, "seed": 1,
                        "ranges": {"mass_scale": [0.7, 1.3], "payload_kg": [0.0, 2.0]}}}
-    print(f"3. sweep of {2 * half} pick-and-place runs (CTC and PD+G, model error and payload) "
-          f"({load()})")
+    print(f"3. sweep of {2 * half} pick-and-place runs (CTC and PD+G, model error and payload), "
+          f"best of {min(args.repeat, 3)} each ({load()})")
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "spec.yaml"
         path.write_text(yaml.safe_dump(spec))
         runs = sweeps.load_spec(path).runs()
         sweeps._warm()
         sweeps._preflight(runs)  # plans once per process, outside either timing
-        start = time.perf_counter()
-        serial = sweeps.sweep(path, Path(folder) / "serial", workers=0, progress=False)
-        serial_s = time.perf_counter() - start
-        loop_s = sum(sweeps.read_results(Path(folder) / "serial").column("wall_s").to_pylist())
+        repeat = min(args.repeat, 3)  # best of: the sweep least disturbed by other processes
+        serial_s = np.inf
+        for attempt in range(repeat):
+            out = Path(folder) / f"serial{attempt}"
+            start = time.perf_counter()
+            summary = sweeps.sweep(path, out, workers=0, progress=False)
+            elapsed = time.perf_counter() - start
+            if elapsed < serial_s:
+                serial, serial_s = summary, elapsed
+                loop_s = sum(sweeps.read_results(out).column("wall_s").to_pylist())
         start = time.perf_counter()
         with sweeps.local_cluster(2) as cluster, Client(cluster) as client:
             client.run(sweeps._warm)
@@ -216,16 +222,20 @@ def bench_sweep(args) -> None:
             for future in [client.submit(_noop, i, pure=False) for i in range(count)]:
                 future.result()
             per_task_s = (time.perf_counter() - begin) / count * 2  # 2 workers share them
-            start = time.perf_counter()
-            cpu = client.run(_cpu_seconds)
-            main_cpu = _cpu_seconds()
-            parallel = sweeps.sweep(path, Path(folder) / "cluster",
-                                    scheduler=cluster.scheduler_address, workers=2,
-                                    progress=False)
-            cluster_s = time.perf_counter() - start
-            cpu = {k: v - cpu[k] for k, v in client.run(_cpu_seconds).items()}
-            main_cpu = _cpu_seconds() - main_cpu
-        same = _rows(Path(folder) / "serial") == _rows(Path(folder) / "cluster")
+            cluster_s = np.inf
+            for attempt in range(repeat):
+                start = time.perf_counter()
+                before, main_before = client.run(_cpu_seconds), _cpu_seconds()
+                summary = sweeps.sweep(path, Path(folder) / f"cluster{attempt}",
+                                       scheduler=cluster.scheduler_address, workers=2,
+                                       progress=False)
+                elapsed = time.perf_counter() - start
+                if elapsed < cluster_s:
+                    parallel, cluster_s = summary, elapsed
+                    cpu = {k: v - before[k] for k, v in client.run(_cpu_seconds).items()}
+                    main_cpu = _cpu_seconds() - main_before
+        same = all(_rows(Path(folder) / "serial0") == _rows(Path(folder) / f"cluster{attempt}")
+                   for attempt in range(repeat))
     runs = serial.done
     task_s = 2 * cluster_s / parallel.tasks  # a task's share of the two workers' time
     print(f"   serially, this process             {runs / serial_s:8.2f} runs/s "
