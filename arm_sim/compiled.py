@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from arm_model import fast
+from arm_model import fast, jitcache
 from arm_sim.plant import PlantDivergence, seconds, step_time_ns
 
 CTC, PDG = 0, 1
@@ -356,3 +356,6 @@ def flange_errors(params, q, q_d):
                     + (r[1, 0] - r[0, 1]) ** 2)
         orientation[k] = np.arctan2(s, r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
     return position, orientation
+
+
+jitcache.track(globals(), fast)

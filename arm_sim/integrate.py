@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-from arm_model import fast
+from arm_model import fast, jitcache
 
 INTEGRATORS = ("rk4", "dop853")
 _NO_WRENCH = np.zeros(6)
@@ -113,3 +113,6 @@ def dop853_step(robot, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: n
         raise RuntimeError(f"DOP853 failed: {solution.message}")
     x = solution.y[:, -1]
     return x[:n].copy(), x[n:].copy()
+
+
+jitcache.track(globals(), fast)
