@@ -219,7 +219,8 @@ def test_an_existing_table_needs_resume(tmp_path, capsys):
 @pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_ctrl_c_leaves_a_readable_partial_table_and_resume_completes_it(tmp_path):
     # continuous hold and 4 substeps: slow enough runs that the interrupt comes mid-sweep
-    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 0.25, "hold": "continuous",
+    # (0.25 s of sim time each left the compiled loop only 0.6 s of wall time for all 40)
+    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0, "hold": "continuous",
                      "substeps": 4},
             "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
                      "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
@@ -310,7 +311,7 @@ def test_report_of_a_sampled_study_draws_each_axis_and_the_map(tmp_path, capsys)
 @pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_ctrl_c_on_the_local_cluster_ends_every_worker_and_keeps_the_table(tmp_path):
     import psutil
-    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 0.5, "hold": "continuous",
+    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0, "hold": "continuous",
                      "substeps": 4},
             "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
                      "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
