@@ -16,8 +16,8 @@ from sweeptools import rows_of, write_spec
 from arm_motion import sweep as sweeps
 
 BIN = Path(sys.executable).parent
-# substeps make each run ~0.06 s and the sweep ~10 tasks, so it outlasts the kill
-SPEC = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0, "substeps": 8},
+# 2 s runs with substeps: ~0.05 s each at 170,000 steps/s, so the sweep of 8 tasks outlasts the kill
+SPEC = {"base": {"scenario": "step", "law": "ctc", "duration": 2.0, "substeps": 8},
         "grid": {"law": ["ctc", "pdg"], "kv": [30.0, 40.0, 50.0, 60.0, 70.0, 80.0],
                  "rate_hz": [500.0, 1000.0]},
         "sample": {"method": "lhs", "n": 2, "seed": 5, "ranges": {"mass_scale": [0.9, 1.1]}}}
