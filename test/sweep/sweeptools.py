@@ -2,6 +2,7 @@
 import json
 import math
 import struct
+import time
 from pathlib import Path
 
 import yaml
@@ -10,6 +11,14 @@ import yaml
 def write_spec(path: Path, spec: dict) -> Path:
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path
+
+
+def wait_for_first_rows(process, out: Path, deadline: float) -> None:
+    """Until the sweep ``process`` has written its first rows to ``out`` (or time.monotonic()
+    passes ``deadline``), asserting that it is still running."""
+    while not (Path(out) / "results.parquet").exists() and time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.02)
 
 
 def exact(value):

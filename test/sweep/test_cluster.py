@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sweeptools import rows_of, write_spec
+from sweeptools import rows_of, wait_for_first_rows, write_spec
 
 from arm_motion import sweep as sweeps
 
@@ -105,9 +105,7 @@ def test_sweep_through_a_scheduler_survives_a_killed_worker_and_equals_serial(tm
                              stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120.0
-        while not (out / "results.parquet").exists() and time.monotonic() < deadline:
-            assert sweep.poll() is None, sweep.communicate()
-            time.sleep(0.02)
+        wait_for_first_rows(sweep, out, deadline)
         # kill a worker that is running a task of the sweep: Dask must run that task again
         from dask.distributed import Client
         with Client(address, timeout="30s") as client:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweeptools import rows_of, write_spec
+from sweeptools import rows_of, wait_for_first_rows, write_spec
 
 from arm_model import Robot, config_file
 from arm_model.description import read_yaml
@@ -30,6 +30,12 @@ SMALL = {"base": {"scenario": "step", "law": "pdg", "duration": 0.3},
          "grid": {"kv": [30.0, 60.0], "rate_hz": [500.0, 1000.0]},
          "sample": {"method": "sobol", "n": 2, "seed": 3,
                     "ranges": {"mass_scale": [0.8, 1.2], "payload_kg": [0.0, 1.5]}}}
+# 40 runs with continuous hold and 4 substeps: slow enough that an interrupt comes mid-sweep
+# (0.25 s of sim time each left the compiled loop only 0.6 s of wall time for all 40)
+INTERRUPTIBLE = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0,
+                          "hold": "continuous", "substeps": 4},
+                 "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
+                          "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
 
 
 def _main(capsys, *args):
@@ -218,22 +224,13 @@ def test_an_existing_table_needs_resume(tmp_path, capsys):
 
 @pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_ctrl_c_leaves_a_readable_partial_table_and_resume_completes_it(tmp_path):
-    # continuous hold and 4 substeps: slow enough runs that the interrupt comes mid-sweep
-    # (0.25 s of sim time each left the compiled loop only 0.6 s of wall time for all 40)
-    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0, "hold": "continuous",
-                     "substeps": 4},
-            "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
-                     "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
-    path = write_spec(tmp_path / "s.yaml", spec)
+    path = write_spec(tmp_path / "s.yaml", INTERRUPTIBLE)
     out = tmp_path / "out"
     process = subprocess.Popen([ARM_MOTION, "sweep", str(path), "--out", str(out),
                                 "--workers", "0", "--quiet"], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120.0
-        while not (out / "results.parquet").exists() and time.monotonic() < deadline:
-            assert process.poll() is None, process.communicate()
-            time.sleep(0.02)
+        wait_for_first_rows(process, out, time.monotonic() + 120.0)
         os.kill(process.pid, signal.SIGINT)
         _, err = process.communicate(timeout=60)
     finally:
@@ -311,21 +308,14 @@ def test_report_of_a_sampled_study_draws_each_axis_and_the_map(tmp_path, capsys)
 @pytest.mark.slow  # a Dask cluster or an interrupted sweep process
 def test_ctrl_c_on_the_local_cluster_ends_every_worker_and_keeps_the_table(tmp_path):
     import psutil
-    spec = {"base": {"scenario": "step", "law": "ctc", "duration": 1.0, "hold": "continuous",
-                     "substeps": 4},
-            "grid": {"kv": [40.0, 50.0, 60.0, 70.0, 80.0], "kp": [400.0, 900.0],
-                     "rate_hz": [500.0, 1000.0, 2000.0, 4000.0]}}
-    path = write_spec(tmp_path / "s.yaml", spec)
+    path = write_spec(tmp_path / "s.yaml", INTERRUPTIBLE)
     out = tmp_path / "out"
     process = subprocess.Popen([ARM_MOTION, "sweep", str(path), "--out", str(out), "--workers",
                                 "2", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True, start_new_session=True)
     children = []
     try:
-        deadline = time.monotonic() + 120.0
-        while not (out / "results.parquet").exists() and time.monotonic() < deadline:
-            assert process.poll() is None, process.communicate()
-            time.sleep(0.02)
+        wait_for_first_rows(process, out, time.monotonic() + 120.0)
         children = psutil.Process(process.pid).children(recursive=True)
         assert len(children) >= 2  # the two worker processes
         os.killpg(process.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole group
