@@ -41,14 +41,24 @@ def pick_place(robot):
     return scenario, make_plan(scenario, robot, "clamped", 20)
 
 
-def steps_per_second(fn, repeat: int) -> float:
-    """Best of ``repeat`` (the least disturbed by other processes): fn() -> steps."""
-    best = 0.0
-    for _ in range(repeat):
+def fastest(repeat: int, run, after=lambda result: result):
+    """(wall s, after(result)) of the fastest of ``repeat`` calls run(attempt), the one least
+    disturbed by other processes; ``after`` runs outside the timing."""
+    best = (np.inf, None)
+    for attempt in range(repeat):
         start = time.perf_counter()
-        steps = fn()
-        best = max(best, steps / (time.perf_counter() - start))
+        result = run(attempt)
+        elapsed = time.perf_counter() - start
+        result = after(result)
+        if elapsed < best[0]:
+            best = (elapsed, result)
     return best
+
+
+def steps_per_second(fn, repeat: int) -> float:
+    """Best of ``repeat``: fn() -> steps (the same each call)."""
+    seconds, steps = fastest(repeat, lambda _: fn())
+    return steps / seconds
 
 
 def mujoco_loop(robot, scenario, plan, seconds: float):
@@ -201,16 +211,13 @@ def bench_sweep(args) -> None:
         runs = sweeps.load_spec(path).runs()
         sweeps._warm()
         sweeps._preflight(runs)  # plans once per process, outside either timing
-        repeat = min(args.repeat, 3)  # best of: the sweep least disturbed by other processes
-        serial_s = np.inf
-        for attempt in range(repeat):
-            out = Path(folder) / f"serial{attempt}"
-            start = time.perf_counter()
-            summary = sweeps.sweep(path, out, workers=0, progress=False)
-            elapsed = time.perf_counter() - start
-            if elapsed < serial_s:
-                serial, serial_s = summary, elapsed
-                loop_s = sum(sweeps.read_results(out).column("wall_s").to_pylist())
+        repeat = min(args.repeat, 3)
+        serial_s, (serial, loop_s) = fastest(
+            repeat,
+            lambda attempt: sweeps.sweep(path, Path(folder) / f"serial{attempt}", workers=0,
+                                         progress=False),
+            lambda summary: (summary, sum(sweeps.read_results(summary.out).column("wall_s")
+                                          .to_pylist())))
         start = time.perf_counter()
         with sweeps.local_cluster(2) as cluster, Client(cluster) as client:
             client.run(sweeps._warm)
@@ -222,18 +229,18 @@ def bench_sweep(args) -> None:
             for future in [client.submit(_noop, i, pure=False) for i in range(count)]:
                 future.result()
             per_task_s = (time.perf_counter() - begin) / count * 2  # 2 workers share them
-            cluster_s = np.inf
-            for attempt in range(repeat):
-                start = time.perf_counter()
+            def on_cluster(attempt):
                 before, main_before = client.run(_cpu_seconds), _cpu_seconds()
                 summary = sweeps.sweep(path, Path(folder) / f"cluster{attempt}",
                                        scheduler=cluster.scheduler_address, workers=2,
                                        progress=False)
-                elapsed = time.perf_counter() - start
-                if elapsed < cluster_s:
-                    parallel, cluster_s = summary, elapsed
-                    cpu = {k: v - before[k] for k, v in client.run(_cpu_seconds).items()}
-                    main_cpu = _cpu_seconds() - main_before
+                return summary, before, main_before
+
+            def cpu_used(result):
+                summary, before, main_before = result
+                return (summary, {k: v - before[k] for k, v in client.run(_cpu_seconds).items()},
+                        _cpu_seconds() - main_before)
+            cluster_s, (parallel, cpu, main_cpu) = fastest(repeat, on_cluster, cpu_used)
         same = all(_rows(Path(folder) / "serial0") == _rows(Path(folder) / f"cluster{attempt}")
                    for attempt in range(repeat))
     runs = serial.done
