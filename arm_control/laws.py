@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 LAWS = ("ctc", "pdg")
+# how a sampled loop applies the command that answers state k: over period k (lockstep) or
+# one period late (realtime); the simulator's modes, and what the stability checks assume
 MODES = ("lockstep", "realtime")
 # The paper's gains (sec. 5): Kp = w^2, Kv = 2 w with w = 30 rad/s, critically damped
 KP_PAPER = 900.0
@@ -117,3 +119,23 @@ def unstable_joints(robot, law: str, kp, kv, rate_hz: float, mode: str, q=None) 
         inertia = np.diag(robot.inertia(np.zeros(robot.n) if q is None else q))
     radii = sampled_spectral_radius(kp, kv, inertia, rate_hz, mode)
     return [(i, float(r)) for i, r in enumerate(radii) if r > 1.0 + MARGINAL]
+
+
+def sampling_problems(robot, law: str, kp, kv, rate_hz: float, mode: str) -> list[str]:
+    """Why these gains make the sampled loop diverge at ``rate_hz`` in ``mode`` (lockstep |
+    realtime), one text per joint ([] = they do not): PD+G's Kv T / B_ii bound
+    (``sampled_pd_bounds``), then the exact spectral radius (``unstable_joints``), B_ii of
+    the controller's ``robot`` at zero. What the controller checks at start and on every
+    set, and what the in-process runner checks before it runs."""
+    names = robot.joint_names
+    pd_bounds = sampled_pd_bounds(robot, np.zeros(robot.n), kv, rate_hz, mode) \
+        if law == "pdg" else []
+    texts = [f"kv[{i}]: {names[i]} has Kv T / B_ii = {ratio:.3g} >= {bound:g} at {rate_hz:g} Hz "
+             f"{mode}: sampled PD+G will diverge on this joint (lower kv, raise the rate, or "
+             f"use ctc)" for i, ratio, bound in pd_bounds]
+    flagged = {i for i, _, _ in pd_bounds}
+    texts += [f"kp, kv[{i}]: {names[i]}'s sampled {law} loop has spectral radius {radius:.4g} "
+              f"> 1 at {rate_hz:g} Hz {mode} (kp {kp[i]:g}, kv {kv[i]:g}): it would diverge"
+              for i, radius in unstable_joints(robot, law, kp, kv, rate_hz, mode)
+              if i not in flagged]
+    return texts

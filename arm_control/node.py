@@ -27,7 +27,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from arm_control.controller import Controller
-from arm_control.laws import sampled_pd_bounds, unstable_joints
+from arm_control.laws import sampling_problems
 from arm_control.parameters import SCHEMA
 from arm_control.reference import JointTrajectory, TrajectoryError
 from arm_ros import contract, messages
@@ -105,22 +105,8 @@ class ControllerNode(SuiteNode):
 
     # -- parameters -----------------------------------------------------------
     def _sampling_problems(self, law: str, kp, kv) -> list[str]:
-        """Why these gains make the sampled loop diverge at rate_hz in loop_mode ([] = they
-        do not): PD+G's Kv T / B_ii bound, then the exact spectral radius of each joint."""
-        rate, mode = self.values["rate_hz"], self.values["loop_mode"]
-        robot = self.core.robot
-        names = robot.joint_names
-        pd_bounds = sampled_pd_bounds(robot, np.zeros(robot.n), kv, rate, mode) \
-            if law == "pdg" else []
-        texts = [f"kv[{i}]: {names[i]} has Kv T / B_ii = {ratio:.3g} >= {bound:g} at {rate:g} Hz "
-                 f"{mode}: sampled PD+G will diverge on this joint (lower kv, raise the rate, or "
-                 f"use ctc)" for i, ratio, bound in pd_bounds]
-        flagged = {i for i, _, _ in pd_bounds}
-        texts += [f"kp, kv[{i}]: {names[i]}'s sampled {law} loop has spectral radius {radius:.4g} "
-                  f"> 1 at {rate:g} Hz {mode} (kp {kp[i]:g}, kv {kv[i]:g}): it would diverge"
-                  for i, radius in unstable_joints(robot, law, kp, kv, rate, mode)
-                  if i not in flagged]
-        return texts
+        return sampling_problems(self.core.robot, law, kp, kv, self.values["rate_hz"],
+                                 self.values["loop_mode"])
 
     def apply(self, changes: dict) -> None:
         law = changes.get("control_law", self.core.law)

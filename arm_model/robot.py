@@ -5,6 +5,8 @@ homogeneous transforms of DH frame n (the flange) in the base frame.
 """
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,6 +101,19 @@ class Robot:
         """The constant model as one flat read-only vector, the first argument of every
         compiled function of ``arm_model.fast`` (for callers compiling their own loops)."""
         return self._params
+
+    def digest(self) -> str:
+        """sha256 hex of the description's content (name, gravity and every joint's numbers,
+        not its source path): equal for equal robots on any machine, different as soon as
+        one number differs."""
+        def plain(value):
+            if dataclasses.is_dataclass(value):
+                return [plain(getattr(value, f.name)) for f in dataclasses.fields(value)]
+            if isinstance(value, (np.ndarray, list, tuple)):
+                return [plain(x) for x in value]
+            return value.hex() if isinstance(value, float) else value
+        content = [self.name, plain(self.gravity_vector.tolist()), plain(self.joints)]
+        return hashlib.sha256(repr(content).encode()).hexdigest()
 
     @property
     def body_list(self) -> list:

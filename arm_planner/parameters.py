@@ -4,16 +4,16 @@ from arm_ros.params import READERS, Param
 
 SCHEMA = (
     Param("scenario_file", "str", "scenarios/pick_place.yaml",
-          "scenario YAML (see the file rule) or a bare name (step); '' = serve replans only"),
+          "scenario YAML (see the file rule) or a bare name (step); '' = serve replans only", loop=True),
     Param("spline", "str", "clamped",
           "clamped (at rest at both ends) | natural (the paper's: zero end accelerations)",
-          choices=SPLINE_TYPES),
+          choices=SPLINE_TYPES, loop=True),
     Param("points_per_segment", "int", 10, "via-point steps per Cartesian segment", low=1,
-          high=10_000),
-    Param("robot_description_file", "str", "", "robot YAML; '' = config/robot.yaml"),
+          high=10_000, loop=True),
+    Param("robot_description_file", "str", "", "robot YAML; '' = config/robot.yaml", loop=True, follows="arm_controller.robot_description_file"),
     Param("start_delay", "float", 0.0,
           "the scenario's time zero: its trajectory's header.stamp (0 = start on receipt, as "
-          "joint_trajectory_controller)", unit="s", low=0.0),
+          "joint_trajectory_controller)", unit="s", low=0.0, loop=True),
     Param("replan_lead", "float", 0.1,
           "a replan starts this long after the /joint_states stamp it plans from", unit="s",
           low=0.0),

@@ -133,6 +133,12 @@ def load_scenario(path_or_name: str | Path, robot: Robot | None = None) -> Scena
     return parse_scenario(data, robot or Robot.default(), str(path), default_name=path.stem)
 
 
+def start_positions(path_or_name: str | Path, robot: Robot) -> list[float]:
+    """Joint positions rad where a scenario starts: where the simulator starts the arm for the
+    planner's scenario. Raises ScenarioError as load_scenario does."""
+    return [float(x) for x in load_scenario(path_or_name, robot).initial_positions]
+
+
 def parse_scenario(data: Any, robot: Robot, source: str = "<scenario>",
                    default_name: str = "scenario") -> Scenario:
     """Validate a parsed scenario document (see the module docstring for the schema)."""

@@ -48,6 +48,8 @@ class Param:
     noun: str = ""    # what one item is called in errors ("a gain"), with its plural
     plural: str = ""
     nonblank: bool = False  # strings must not be blank (node names)
+    loop: bool = False
+    follows: str = ""
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -187,12 +189,13 @@ def check_all(schema: Schema, values: dict, n: int | None = None, where: str = "
 
 def markdown_table(schema: Schema) -> str:
     """The README's table of a node's parameters, generated from its schema."""
-    rows = ["| parameter | type | default | unit | range | run time | meaning |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| parameter | type | default | unit | range | run time | loop | meaning |",
+            "|---|---|---|---|---|---|---|---|"]
     for p in schema:
         default = yaml_text(p.default)
+        loop = ("yes" if p.loop else "no") + (f", follows `{p.follows}`" if p.follows else "")
         rows.append(f"| `{p.name}` | {p.kind} | `{default}` | {p.unit} | {p.range_text()} | "
-                    f"{'yes' if p.runtime else 'no'} | {p.description} |")
+                    f"{'yes' if p.runtime else 'no'} | {loop} | {p.description} |")
     return "\n".join(rows)
 
 

@@ -44,12 +44,10 @@ REPUBLISH = 0.2  # s: an unanswered state is published again this often
 
 
 def _scenario_start(value: str, robot) -> list[float]:
-    """Joint positions rad where a scenario file starts (the planner's own reading of it)."""
-    from arm_planner.errors import ScenarioError
-    from arm_planner.scenario import load_scenario
+    from arm_planner.scenario import start_positions
     try:
-        return [float(x) for x in load_scenario(value, robot).initial_positions]
-    except (ScenarioError, ConfigFileNotFound, ValueError) as error:
+        return start_positions(value, robot)
+    except (ConfigFileNotFound, ValueError) as error:  # ScenarioError names file and key
         raise StartupError(f"scenario_file: {error}") from None
 
 
