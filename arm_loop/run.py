@@ -37,7 +37,8 @@ class LoopResult:
     t (K,) s; q (K, n) rad; qd (K, n) rad/s; tau_applied (K, n) N m (sat(command) +
     disturbance, what the plant integrated); tau_command (K, n) N m (the controller's
     output after saturation, computed from state k); q_d, qd_d, qdd_d (K, n) rad, rad/s,
-    rad/s^2. q_final, qd_final: the state after the last step (at t = K / rate_hz).
+    rad/s^2. q_final, qd_final: the state after the last step (at t = K / rate_hz, one period
+    after the last row: the simulator node publishes the row at t = duration and stops).
     divergence: the PlantDivergence that ended the run early, or None.
     """
 

@@ -13,30 +13,39 @@ import threading
 
 import numpy as np
 
+from arm_loop.settings import HOLDS
 from arm_motion import orchestrator
 
 
 def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="pick_place",
-                        help="scenario name in config/scenarios/ or a YAML file (default pick_place)")
-    parser.add_argument("--controller", default="ctc", choices=orchestrator.CONTROL_LAWS,
-                        help="control law: computed torque (ctc) or PD plus gravity (pdg)")
-    parser.add_argument("--spline", default="clamped", choices=orchestrator.SPLINES,
-                        help="cubic spline end conditions (default clamped: at rest at both ends)")
-    parser.add_argument("--mode", default="lockstep", choices=orchestrator.MODES,
-                        help="lockstep (deterministic) or realtime (wall clock at rate_hz)")
+    def flag(name: str, help: str, **kwargs):
+        param = orchestrator.flag_parameter(name)
+        node, key = orchestrator.FLAGS[name]
+        parser.add_argument(f"--{name.replace('_', '-')}", default=None,
+                            choices=param.choices or None,
+                            help=f"{help}; sets {node}.{key} (default: the parameter file's, "
+                                 f"else {orchestrator.yaml_text(param.default)})", **kwargs)
+    flag("scenario", "scenario name in config/scenarios/ or a YAML file")
+    flag("controller", "control law: computed torque (ctc) or PD plus gravity (pdg)")
+    flag("spline", "cubic spline end conditions (clamped: at rest at both ends)")
+    flag("mode", "lockstep (deterministic) or realtime (wall clock at rate_hz)")
+    flag("robot", "plant's robot description YAML (and the controller's model, unless "
+         "--controller-robot or the file names one)", metavar="FILE")
+    flag("controller_robot", "controller's model, e.g. a wrong one on purpose", metavar="FILE")
+    flag("points_per_segment", "Cartesian via points per segment", type=int, metavar="N")
+    flag("duration", "sim time to run, s (0: the scenario's planned duration)", type=float,
+         metavar="S")
     parser.add_argument("--transport", default="dds", choices=orchestrator.TRANSPORTS,
                         help="dds: three node processes and a recorder; inproc: the same cores "
                              "in this process, no DDS and no bag")
-    parser.add_argument("--hold", default="zoh", choices=orchestrator.HOLDS,
+    parser.add_argument("--hold", default="zoh", choices=HOLDS,
                         help="zoh: torque held over each period (the nodes); continuous: the law "
                              "at every integrator stage, as the paper's Simulink (inproc only)")
-    parser.add_argument("--robot", metavar="FILE", help="plant's robot description YAML")
-    parser.add_argument("--controller-robot", metavar="FILE",
-                        help="controller's model (default: the plant's), e.g. a wrong one on purpose")
-    parser.add_argument("--gains", metavar="FILE", help="ROS parameter YAML (default config/gains.yaml)")
-    parser.add_argument("--points-per-segment", type=int, metavar="N",
-                        help="Cartesian via points per segment (default from the parameter file)")
+    parser.add_argument("--gains", metavar="FILE",
+                        help="ROS parameter YAML (default config/gains.yaml; a relative path "
+                             "against config/ if the file is there, else the working "
+                             "directory). Precedence: a flag given here, then this file, then "
+                             "the schema's default; a flag that overrides the file says so")
     parser.add_argument("--out", metavar="DIR",
                         help="output directory (default runs/<scenario>-<controller>-<time>/)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots and arm.gif")
@@ -70,10 +79,8 @@ def _select_interfaces(args) -> None:
 
 def _options(args) -> orchestrator.RunOptions:
     return orchestrator.RunOptions(
-        scenario=args.scenario, controller=args.controller, spline=args.spline, mode=args.mode,
-        transport=args.transport, robot=args.robot, controller_robot=args.controller_robot,
-        gains=args.gains, out=args.out, points_per_segment=args.points_per_segment,
-        progress=not args.quiet, plots=not args.no_plots, hold=args.hold,
+        **{flag: getattr(args, flag) for flag in orchestrator.FLAGS},
+        transport=args.transport, gains=args.gains, out=args.out, progress=not args.quiet, plots=not args.no_plots, hold=args.hold,
         view_port=args.view_port if getattr(args, "view", False) else None,
         view_host=getattr(args, "view_host", "127.0.0.1"))
 
@@ -116,8 +123,16 @@ def _cmd_sweep(args) -> int:
         raise ValueError("sweep: --out DIR: expected the output directory")
     if args.workers is not None and args.workers < 0:
         raise ValueError(f"sweep: --workers: expected an integer >= 0, got {args.workers}")
-    summary = sweep.sweep(args.target[0], args.out, scheduler=args.scheduler,
-                          workers=args.workers, resume=args.resume, progress=not args.quiet)
+    client = None
+    if args.scheduler is not None:
+        from dask.distributed import Client
+        client = Client(args.scheduler, timeout="30s")
+    try:
+        summary = sweep.sweep(args.target[0], args.out, client=client, workers=args.workers,
+                              resume=args.resume, progress=not args.quiet)
+    finally:
+        if client is not None:
+            client.close()
     print(f"{summary.done} runs done ({summary.skipped} already there), {summary.diverged} "
           f"diverged, {summary.failed} failed, in {summary.tasks} tasks: "
           f"{summary.out / sweep.RESULTS}")
@@ -201,7 +216,8 @@ def parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", default="runs/compare", metavar="DIR",
                       help="where the report and plots go (default runs/compare)")
     cmp_.add_argument("--transport", default="dds", choices=orchestrator.TRANSPORTS)
-    cmp_.add_argument("--mode", default="lockstep", choices=orchestrator.MODES)
+    cmp_.add_argument("--mode", default="lockstep",
+                      choices=orchestrator.flag_parameter("mode").choices)
     cmp_.add_argument("--no-plots", action="store_true", help="skip plots")
     cmp_.add_argument("--quiet", action="store_true", help="no progress bars")
     _add_interfaces_argument(cmp_)

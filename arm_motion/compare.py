@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from arm_model import config_file
 from arm_motion import orchestrator
 
 # The paper's figures, deg, joints 1..6 (magnitudes; sec. 6 and the abstract).
@@ -119,7 +120,7 @@ def compare(out: str | Path = "runs/compare", transport: str = "dds", mode: str 
         if pool is not None:
             title = f"{scenario} {law.upper()} ({spline})"
             pending[name] = pool.submit(_plot, result.bag, run_dir, title,
-                                        str(orchestrator.config_file("robot.yaml")))
+                                        str(config_file("robot.yaml")))
     if pool is not None:
         for name, future in pending.items():
             result = dirs[name]

@@ -53,11 +53,13 @@ def cartesian_errors(robot, q: np.ndarray, q_d: np.ndarray) -> tuple[np.ndarray,
     return position, orientation
 
 
-def compute_metrics(t, q, q_d, torque, robot=None, joint_names=None) -> dict:
+def compute_metrics(t, q, q_d, torque, robot=None, joint_names=None, flange=None) -> dict:
     """Metrics of one run from arrays.
 
     t: (N,) s. q: (N, n) rad actual. q_d: (N, n) rad desired. torque: (N, n) N m applied.
-    robot: an arm_model.Robot for the Cartesian part (omitted: no "cartesian" key).
+    robot: an arm_model.Robot for the Cartesian part (omitted: no "cartesian" key); flange:
+    its errors (position (N,) m, orientation (N,) rad) when already computed (the compiled
+    ``arm_sim.compiled.flange_errors``), else ``cartesian_errors``.
     Returns {"joint_names", "samples", "duration_s", "rms_error_deg", "max_abs_error_deg",
     "final_error_deg", "max_abs_torque_nm" (lists, one per joint), "cartesian":
     {"position_error_m": {"rms", "max", "final"}, "orientation_error_deg": {...}}}.
@@ -88,7 +90,8 @@ def compute_metrics(t, q, q_d, torque, robot=None, joint_names=None) -> dict:
     if robot is not None:
         if robot.n != n:
             raise ValueError(f"robot {robot.name} has {robot.n} joints, the arrays {n}")
-        position, orientation = cartesian_errors(robot, q, q_d)
+        position, orientation = flange if flange is not None else cartesian_errors(robot, q,
+                                                                                     q_d)
         out["cartesian"] = {"position_error_m": _summary(position),
                             "orientation_error_deg": _summary(np.degrees(orientation))}
     return out

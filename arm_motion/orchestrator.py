@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -18,25 +19,38 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from arm_control.laws import LAWS
-from arm_model import Robot, config_file
+from arm_loop.settings import HOLDS, LoopSettings, SettingsError
+from arm_model import Robot
 from arm_model.description import read_yaml
-from arm_model.paths import resolve_config_path
+from arm_model.paths import ConfigFileNotFound, resolve_config_path
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_environment,
                                   share_one_cpu)
 from arm_motion.schemas import SCHEMAS
 from arm_ros import contract
-from arm_planner.spline import SPLINE_TYPES
-from arm_ros.params import check_all, defaults
-from arm_sim.loop import MODES as SIM_MODES
+from arm_ros.params import ParameterError, by_name, check_all, defaults, yaml_text
 
-CONTROL_LAWS = LAWS
-SPLINES = SPLINE_TYPES
-MODES = SIM_MODES
 TRANSPORTS = ("dds", "inproc")
-HOLDS = ("zoh", "continuous")
 RECORDER = contract.RECORDER
 _START_TIMEOUT_S = 60.0  # wall s for a node to come up (first numba compile included)
+
+# ``arm-motion run``'s flags that set a node parameter: flag -> (node, parameter). One rule:
+# a flag given on the command line, then the parameter file, then the schema's default.
+FLAGS = {
+    "scenario": (contract.PLANNER, "scenario_file"),
+    "controller": (contract.CONTROLLER, "control_law"),
+    "spline": (contract.PLANNER, "spline"),
+    "mode": (contract.SIMULATOR, "mode"),
+    "robot": (contract.SIMULATOR, "robot_description_file"),
+    "controller_robot": (contract.CONTROLLER, "robot_description_file"),
+    "points_per_segment": (contract.PLANNER, "points_per_segment"),
+    "duration": (contract.SIMULATOR, "duration"),
+}
+
+
+def flag_parameter(flag: str):
+    """The schema Param a flag sets: its choices, range and check are the flag's."""
+    node, name = FLAGS[flag]
+    return by_name(SCHEMAS[node])[name]
 
 
 class RunError(RuntimeError):
@@ -45,18 +59,20 @@ class RunError(RuntimeError):
 
 @dataclass
 class RunOptions:
-    """What ``arm-motion run`` asks for. Files may be None (the shipped defaults)."""
+    """What ``arm-motion run`` asks for. A flag left None is not given: the parameter file
+    (``gains``, None = config/gains.yaml) decides, else the schema's default (see FLAGS)."""
 
-    scenario: str = "pick_place"
-    controller: str = "ctc"
-    spline: str = "clamped"
-    mode: str = "lockstep"
+    scenario: str | None = None
+    controller: str | None = None
+    spline: str | None = None
+    mode: str | None = None
     transport: str = "dds"
     robot: str | None = None
     controller_robot: str | None = None
     gains: str | None = None
     out: str | None = None
     points_per_segment: int | None = None
+    duration: float | None = None
     progress: bool = True
     plots: bool = True
     # zoh: the torque held over each period, as the nodes do; continuous: the law evaluated at
@@ -68,14 +84,17 @@ class RunOptions:
     view_host: str = "127.0.0.1"
 
     def __post_init__(self):
-        for name, allowed in (("controller", CONTROL_LAWS), ("spline", SPLINES),
-                              ("mode", MODES), ("transport", TRANSPORTS), ("hold", HOLDS)):
+        for flag in FLAGS:
+            value = getattr(self, flag)
+            if value is not None:
+                try:
+                    setattr(self, flag, flag_parameter(flag).check(value))
+                except ParameterError as error:
+                    raise ValueError(f"--{flag.replace('_', '-')}: {error}") from None
+        for name, allowed in (("transport", TRANSPORTS), ("hold", HOLDS)):
             value = getattr(self, name)
             if value not in allowed:
                 raise ValueError(f"--{name}: expected one of {', '.join(allowed)}, got {value!r}")
-        if self.transport == "inproc" and self.mode == "realtime":
-            raise ValueError("--mode realtime needs --transport dds (in process there is no wall "
-                             "clock loop)")
         if self.view_port is not None and self.transport != "dds":
             raise ValueError("--view needs --transport dds (the live view reads the topics)")
         if self.hold == "continuous" and self.transport != "inproc":
@@ -98,17 +117,34 @@ class RunResult:
 @dataclass
 class Prepared:
     options: RunOptions
-    plant_robot: Robot
-    controller_robot: Robot
+    settings: LoopSettings  # the closed loop both transports run
     scenario: object
     plan: object
     parameters: dict  # node section -> ros__parameters
     out_dir: Path
+    notes: list = field(default_factory=list)  # overrides, said once at the start
+
+    @property
+    def plant_robot(self) -> Robot:
+        return self.settings.plant.robot
+
+    @property
+    def controller_robot(self) -> Robot:
+        return self.settings.controller.robot
+
+    def value(self, flag: str):
+        """The value in force of a FLAGS parameter."""
+        node, name = FLAGS[flag]
+        return self.parameters[node][name]
 
 
-def _description_path(value: str | None) -> Path:
-    """A robot description option: the suite's file rule (``arm_model.paths``)."""
-    return resolve_config_path(value or "", "robot.yaml")
+def gains_path(path: str | None) -> Path:
+    """The parameter file: the suite's one file rule (``arm_model.paths``), default
+    config/gains.yaml."""
+    try:
+        return resolve_config_path(path or "", "gains.yaml")
+    except ConfigFileNotFound as error:
+        raise ValueError(f"--gains: {error}") from None
 
 
 def load_gains(path: str | None, n: int | None = None) -> dict:
@@ -116,7 +152,7 @@ def load_gains(path: str | None, n: int | None = None) -> dict:
     node's schema (``arm_motion.schemas``) and normalised (an int for a float becomes a float);
     errors name the file, the node and the key, before any node starts. ``n``: the model's
     joints, for the per-joint arrays."""
-    source = Path(path).expanduser() if path else config_file("gains.yaml")
+    source = gains_path(path)
     data = read_yaml(source)
     if not isinstance(data, dict):
         raise ValueError(f"{source}: expected a mapping of node names to ros__parameters")
@@ -132,44 +168,102 @@ def load_gains(path: str | None, n: int | None = None) -> dict:
     return sections
 
 
+def run_parameters(options: RunOptions, given: dict, source: str) -> tuple[dict, list[str]]:
+    """Every node's parameters for a run, and the notes to say once: the schema's defaults,
+    then the file's values (``given``, from ``source``), then the flags given; a parameter
+    that follows another's (``Param.follows``) takes its value. A flag that overrides the
+    file, and a file whose follower disagrees with what it follows, are noted."""
+    parameters = {node: {**defaults(schema), **given.get(node, {})}
+                  for node, schema in SCHEMAS.items()}
+    notes = []
+    for flag, (node, name) in FLAGS.items():
+        value = getattr(options, flag)
+        if value is None:
+            continue
+        in_file = given.get(node, {}).get(name)
+        # a file that says the default (config/gains.yaml says every one) chose nothing
+        if in_file is not None and in_file != value and in_file != flag_parameter(flag).default:
+            notes.append(f"--{flag.replace('_', '-')} {value} overrides {node}.{name} = "
+                         f"{in_file!r} of {source}")
+        parameters[node][name] = value
+    # --robot alone: the controller's model is the plant's, unless the file names its own
+    controller = parameters[contract.CONTROLLER]
+    if options.robot is not None and options.controller_robot is None and \
+            not controller["robot_description_file"]:
+        controller["robot_description_file"] = options.robot
+    for node, schema in SCHEMAS.items():
+        for param in schema:
+            if not param.follows:
+                continue
+            leader, name = param.follows.split(".")
+            value = parameters[leader][name]
+            in_file = given.get(node, {}).get(param.name)
+            if in_file is not None and in_file != given.get(leader, {}).get(name, in_file) \
+                    and in_file != value:
+                notes.append(f"{node}.{param.name} = {in_file!r} of {source} follows "
+                             f"{param.follows} = {value!r} in a run")
+            parameters[node][param.name] = value
+    return parameters, notes
+
+
 def prepare(options: RunOptions) -> Prepared:
-    """Load robots and scenario, plan it, and build the three nodes' parameters."""
-    from arm_planner.planner import DEFAULT_POINTS_PER_SEGMENT, make_plan
+    """Load robots and scenario, plan it, and build the three nodes' parameters and the
+    loop settings they describe (both transports run that one value)."""
+    from arm_planner.planner import make_plan
     from arm_planner.scenario import load_scenario, resolve
 
-    plant_path = _description_path(options.robot)
-    controller_path = _description_path(options.controller_robot or options.robot)
-    plant_robot = Robot.from_yaml(plant_path)
-    controller_robot = Robot.from_yaml(controller_path)
-    scenario_path = resolve(options.scenario)
+    source = gains_path(options.gains)
+    parameters, notes = run_parameters(options, load_gains(options.gains), str(source))
+    planner = parameters[contract.PLANNER]
+    sim = parameters[contract.SIMULATOR]
+    ctl = parameters[contract.CONTROLLER]
+    if options.transport == "inproc" and sim["mode"] == "realtime":
+        raise ValueError(f"{contract.SIMULATOR}.mode: realtime needs --transport dds (in "
+                         f"process every state is answered at once: no wall-clock loop)")
+    for node, values in parameters.items():  # file parameters: one rule, given in full
+        if values.get("robot_description_file"):
+            values["robot_description_file"] = str(_file(values["robot_description_file"],
+                                                         f"{node}.robot_description_file"))
+    scenario_path = resolve(planner["scenario_file"])
+    planner["scenario_file"] = sim["scenario_file"] = str(scenario_path)
+    try:
+        plant_robot = Robot.from_yaml(resolve_config_path(sim["robot_description_file"],
+                                                          "robot.yaml"))
+        controller_robot = Robot.from_yaml(resolve_config_path(ctl["robot_description_file"],
+                                                               "robot.yaml"))
+    except ConfigFileNotFound as error:
+        raise ValueError(str(error)) from None
     scenario = load_scenario(scenario_path, controller_robot)
-    gains = load_gains(options.gains, controller_robot.n)
-    points = options.points_per_segment or gains.get("arm_planner", {}).get(
-        "points_per_segment", DEFAULT_POINTS_PER_SEGMENT)
-    plan = make_plan(scenario, controller_robot, options.spline, points)
-
-    # every node's parameters: the schema's defaults, the file's values, then the run's own
-    parameters = {node: {**defaults(schema), **gains.get(node, {})}
-                  for node, schema in SCHEMAS.items()}
-    rate = parameters["arm_simulator"]["rate_hz"]
-    parameters["arm_planner"].update(
-        scenario_file=str(scenario_path), spline=options.spline, points_per_segment=points,
-        robot_description_file=str(controller_path), start_delay=0.0,
-        wait_for_readers=[RECORDER])
-    parameters["arm_controller"].update(
-        control_law=options.controller, robot_description_file=str(controller_path),
-        wait_for_trajectory=True, rate_hz=rate, loop_mode=options.mode,
-        wait_for_readers=[RECORDER])
-    parameters["arm_simulator"].update(
-        mode=options.mode, robot_description_file=str(plant_path),
-        initial_positions=[float(x) for x in scenario.initial_positions],
-        duration=float(plan.duration), rate_hz=rate,
-        wait_for_readers=[RECORDER])  # the bag must miss nothing
+    plan = make_plan(scenario, controller_robot, planner["spline"],
+                     planner["points_per_segment"])
+    if not sim["duration"]:  # 0 = forever for a node; a run lasts its plan
+        sim["duration"] = float(plan.duration)
+    # the run's own start-up: the bag must miss nothing
+    planner["wait_for_readers"] = [RECORDER]
+    ctl.update(wait_for_trajectory=True, wait_for_readers=[RECORDER])
+    sim["wait_for_readers"] = [RECORDER]
+    try:
+        settings = LoopSettings.from_parameters(sim, ctl, hold=options.hold,
+                                                plant_robot=plant_robot,
+                                                controller_robot=controller_robot)
+        from arm_loop.run import check
+        warnings = check(settings, plan.trajectory, planner["start_delay"])
+        if options.transport == "inproc":  # over DDS the controller node says them
+            notes += [f"{contract.CONTROLLER}: {text}" for text in warnings]
+    except SettingsError as error:
+        raise ValueError(f"{source}: {error}") from None
 
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     out_dir = Path(options.out) if options.out else \
-        Path("runs") / f"{scenario.name}-{options.controller}-{stamp}"
-    return Prepared(options, plant_robot, controller_robot, scenario, plan, parameters, out_dir)
+        Path("runs") / f"{scenario.name}-{ctl['control_law']}-{stamp}"
+    return Prepared(options, settings, scenario, plan, parameters, out_dir, notes)
+
+
+def _file(value: str, where: str) -> Path:
+    try:
+        return resolve_config_path(value)
+    except ConfigFileNotFound as error:
+        raise ValueError(f"{where}: {error}") from None
 
 
 def write_parameters(prepared: Prepared, path: Path) -> Path:
@@ -196,6 +290,8 @@ def _raise_interrupted(signum, _frame):
 def run(options: RunOptions) -> RunResult:
     """One run; writes the output directory and returns its metrics. Raises RunError."""
     prepared = prepare(options)
+    for note in prepared.notes:
+        print(f"arm-motion: {note}", file=sys.stderr, flush=True)
     prepared.out_dir.mkdir(parents=True, exist_ok=True)
     write_parameters(prepared, prepared.out_dir / "parameters.yaml")
     if options.transport == "inproc":
@@ -208,20 +304,11 @@ def run(options: RunOptions) -> RunResult:
 
 
 def _run_inproc(prepared: Prepared):
+    from arm_loop.run import run_closed_loop
     from arm_motion.bag import Tracking
-    from arm_motion.inproc import run_closed_loop
 
-    sim = prepared.parameters["arm_simulator"]
-    ctl = prepared.parameters["arm_controller"]
-    result = run_closed_loop(
-        prepared.plant_robot, prepared.controller_robot, law=prepared.options.controller,
-        kp=np.asarray(ctl["kp"], dtype=float), kv=np.asarray(ctl["kv"], dtype=float),
-        trajectory=prepared.plan.trajectory, trajectory_start=0.0,
-        # one step more than the duration: the simulator node also publishes (and the
-        # controller answers) the state at t = duration
-        rate_hz=float(sim["rate_hz"]), duration=float(sim["duration"]) + 1.0 / float(sim["rate_hz"]),
-        initial_positions=np.asarray(sim["initial_positions"], dtype=float),
-        substeps=sim["substeps"], hold=prepared.options.hold)
+    result = run_closed_loop(prepared.settings, prepared.plan.trajectory,
+                             trajectory_start=prepared.parameters[contract.PLANNER]["start_delay"])
     if result.divergence is not None:
         raise RunError(f"the plant diverged: {result.divergence}")
     # as /joint_states reports it: the torque applied over the period that just ended
@@ -290,7 +377,6 @@ def _run_dds(prepared: Prepared) -> Path:
 def _start_viewer(options: RunOptions, env: dict, logs: Path) -> NodeProcess:
     """``arm-motion view --live`` on the run's domain, up (its URL printed) before any node
     starts, so that it sees the run from its first state."""
-    import sys
     url = f"http://{options.view_host}:{options.view_port}/"
     viewer = NodeProcess("viewer", [sys.executable, "-m", "arm_motion", "view", "--live",
                                     "--host", options.view_host,
@@ -384,8 +470,9 @@ def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResul
     metrics = compute_metrics(tracking.t, tracking.q, tracking.q_d, tracking.tau,
                               prepared.plant_robot, tracking.joint_names)
     options = prepared.options
-    metrics["run"] = {"scenario": prepared.scenario.name, "controller": options.controller,
-                      "spline": options.spline, "mode": options.mode,
+    metrics["run"] = {"scenario": prepared.scenario.name,
+                      "controller": prepared.value("controller"),
+                      "spline": prepared.value("spline"), "mode": prepared.value("mode"),
                       "transport": options.transport, "hold": options.hold,
                       "time_scale": prepared.plan.time_scale}
     out = prepared.out_dir
@@ -393,7 +480,8 @@ def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResul
     plots = {}
     if options.plots:
         from arm_motion.plots import plot_run
-        title = f"{prepared.scenario.name} {options.controller.upper()} ({options.spline})"
+        title = (f"{prepared.scenario.name} {prepared.value('controller').upper()} "
+                 f"({prepared.value('spline')})")
         plots = plot_run(tracking, prepared.plant_robot, out, planned, title)
     (out / "report.md").write_text(run_report(metrics, plots, bag))
     return RunResult(out, metrics, bag, plots)

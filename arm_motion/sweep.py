@@ -1,7 +1,7 @@
 """Sweeps: many in-process runs of the closed loop from one spec, on Dask, as one table.
 
 ``arm-motion sweep SPEC.yaml --out DIR`` expands the spec into runs, runs each with the
-compiled loop (``arm_motion.inproc.run_closed_loop``) on a Dask cluster (an embedded
+compiled loop (``arm_loop.run_closed_loop``) on a Dask cluster (an embedded
 ``LocalCluster`` on 127.0.0.1, one worker process per core, or ``--scheduler tcp://HOST:PORT``),
 and writes one row per run to ``DIR/results.parquet`` as tasks complete (an atomic rewrite at
 most every second, so the file is always whole), plus ``DIR/spec.yaml`` as given.
@@ -49,19 +49,19 @@ import itertools
 import json
 import math
 import os
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
-from arm_control.laws import LAWS
-from arm_motion.orchestrator import HOLDS
-from arm_planner.spline import SPLINE_TYPES as SPLINES
-MODES = ("lockstep", "realtime")
-DISTURBANCES = ("none", "step", "sine", "noise")
+from arm_loop.settings import HOLDS, LoopSettings
+from arm_motion.schemas import SCHEMAS
+from arm_ros import contract
+from arm_ros.params import ParameterError, by_name
+
 METHODS = ("sobol", "lhs")
 G = 9.81  # m/s^2, the payload's weight (as arm_sim.disturbance.FlangeWrench documents)
 N_JOINTS = 6  # the spec's per-joint lists are checked against the robot's n when it loads
@@ -80,48 +80,72 @@ class SpecError(ValueError):
 
 @dataclass(frozen=True)
 class Axis:
-    """kind: choice | number | integer | bool | gains (scalar or per joint) | vector6."""
+    """A sweep setting. ``parameter`` (node, name): it sets that node parameter, whose schema
+    gives its default, range or choices and check (``gains``: a scalar for every joint or a
+    list of n). Otherwise a setting of the sweep's own, kind: choice | number | integer |
+    bool | gains | text."""
 
-    kind: str
-    default: Any
+    kind: str = "parameter"
+    default: Any = None
+    parameter: tuple[str, str] | None = None
     choices: tuple = ()
     minimum: float | None = None
     positive: bool = False
 
+    @property
+    def param(self):
+        return by_name(SCHEMAS[self.parameter[0]])[self.parameter[1]] if self.parameter else None
 
+    def default_value(self):
+        return self.param.default if self.parameter else self.default
+
+    @property
+    def numeric(self) -> bool:
+        """Its values are numbers (or per-joint lists of numbers): a plot axis."""
+        if self.parameter:
+            return self.param.kind in ("float", "int") or self.param.per_joint
+        return self.kind in ("number", "gains", "integer")
+
+
+def _sets(node: str, name: str) -> Axis:
+    return Axis(parameter=(node, name))
+
+
+SIMULATOR, CONTROLLER, PLANNER = contract.SIMULATOR, contract.CONTROLLER, contract.PLANNER
 AXES = {
-    "law": Axis("choice", "ctc", LAWS),
-    "kp": Axis("gains", None, minimum=0.0),
-    "kv": Axis("gains", None, minimum=0.0),
+    "law": _sets(CONTROLLER, "control_law"),
+    "kp": _sets(CONTROLLER, "kp"),
+    "kv": _sets(CONTROLLER, "kv"),
     "wn": Axis("number", None, positive=True),
     "zeta": Axis("number", None, minimum=0.0),
-    "gravity_compensation": Axis("bool", True),
-    "rate_hz": Axis("number", 1000.0, positive=True),
-    "command_delay": Axis("integer", None, (0, 1)),
-    "spline": Axis("choice", "clamped", SPLINES),
-    "hold": Axis("choice", "zoh", HOLDS),
-    "substeps": Axis("integer", 1, minimum=1),
+    "gravity_compensation": _sets(CONTROLLER, "gravity_compensation"),
+    "rate_hz": _sets(SIMULATOR, "rate_hz"),
+    "command_delay": Axis("integer", None, choices=(0, 1)),
+    "spline": _sets(PLANNER, "spline"),
+    "hold": Axis("choice", "zoh", choices=HOLDS),
+    "substeps": _sets(SIMULATOR, "substeps"),
     "mass_scale": Axis("gains", 1.0, positive=True),
     "payload_kg": Axis("number", 0.0, minimum=0.0),
     "payload_known": Axis("bool", False),
-    "wrench": Axis("vector6", [0.0] * 6),
-    "disturbance": Axis("choice", "none", DISTURBANCES),
-    "disturbance_magnitude": Axis("gains", 0.0, minimum=0.0),
-    "disturbance_frequency": Axis("number", 0.0, minimum=0.0),
-    "disturbance_start": Axis("number", 0.0, minimum=0.0),
-    "disturbance_seed": Axis("integer", 0, minimum=0),
+    "wrench": _sets(SIMULATOR, "wrench"),
+    "disturbance": _sets(SIMULATOR, "disturbance_type"),
+    "disturbance_magnitude": _sets(SIMULATOR, "disturbance_magnitude"),
+    "disturbance_frequency": _sets(SIMULATOR, "disturbance_frequency"),
+    "disturbance_start": _sets(SIMULATOR, "disturbance_start"),
+    "disturbance_seed": _sets(SIMULATOR, "disturbance_seed"),
     "viscous": Axis("gains", None, minimum=0.0),
     "coulomb": Axis("gains", None, minimum=0.0),
 }
 BASE_ONLY = {
-    "scenario": Axis("text", "pick_place"),
+    "scenario": Axis("text", by_name(SCHEMAS[PLANNER])["scenario_file"].default),
     "robot": Axis("text", None),
     "controller_robot": Axis("text", None),
-    "mode": Axis("choice", "lockstep", MODES),
-    "points_per_segment": Axis("integer", None, minimum=1),
+    "mode": _sets(SIMULATOR, "mode"),
+    "points_per_segment": _sets(PLANNER, "points_per_segment"),
     "duration": Axis("number", None, positive=True),
 }
-SAMPLED = {name for name, axis in AXES.items() if axis.kind in ("number", "gains")}
+SAMPLED = {name for name, axis in AXES.items() if axis.numeric and axis.kind != "integer"
+           and not (axis.parameter and axis.param.kind == "int")}
 
 
 def _fail(source: str, path: str, expected: str, got: Any = None, show: bool = True):
@@ -142,9 +166,30 @@ def _number(value, source, path, axis: Axis) -> float:
     return number
 
 
+def _parameter_value(param, value, source: str, path: str, n: int):
+    """A value of a node parameter through its schema's check; a per-joint one may be one
+    number for every joint."""
+    try:
+        if param.per_joint and not isinstance(value, list):
+            return param._item(param.kind.rstrip("[]"), value, path)
+        if param.per_joint and len(value) != n:
+            _fail(source, path, f"one number or a list of {n} (one per joint), got a list of "
+                  f"{len(value)}", show=False)
+        if param.is_array:
+            return param.check(value, n)
+        return param._item(param.kind, value, path)
+    except ParameterError as error:
+        text = str(error)
+        where = text.split(": expected", 1)[0]
+        path = path if where in (path, param.name) else path + where[len(param.name):]
+        raise SpecError(f"{source}: {path}: expected{text.split(': expected', 1)[1]}") from None
+
+
 def check_value(name: str, value, source: str, path: str, n: int = N_JOINTS):
     """One axis value, validated and normalised (floats, ints, lists of floats)."""
     axis = AXES.get(name) or BASE_ONLY[name]
+    if axis.parameter:
+        return _parameter_value(axis.param, value, source, path, n)
     if axis.kind == "choice":
         if value not in axis.choices:
             _fail(source, path, f"one of {list(axis.choices)}", value)
@@ -167,11 +212,6 @@ def check_value(name: str, value, source: str, path: str, n: int = N_JOINTS):
         return int(value)
     if axis.kind == "number":
         return _number(value, source, path, axis)
-    if axis.kind == "vector6":
-        if not isinstance(value, list) or len(value) != 6:
-            _fail(source, path, "a list of 6 numbers (N, N m)", value)
-        return [_number(v, source, f"{path}[{k}]", Axis("number", None))
-                for k, v in enumerate(value)]
     # gains: one number for every joint, or a list of n
     if isinstance(value, list):
         if len(value) != n:
@@ -241,6 +281,9 @@ def load_spec(path: str | Path) -> Spec:
 
 
 def parse_spec(data, source: str = "<spec>", text: str = "") -> Spec:
+    """A validated Spec of a parsed spec document; ``text``: the file's text, kept as
+    DIR/spec.yaml (default: ``data`` written as YAML)."""
+    text = text or yaml.safe_dump(data, sort_keys=False)
     if not isinstance(data, dict):
         _fail(source, "(top level)", "a mapping with base, grid and sample", data)
     unknown = sorted(set(data) - {"base", "grid", "sample"})
@@ -329,9 +372,9 @@ def _check_combinations(spec: Spec) -> None:
 
 
 def resolve(run: dict) -> dict:
-    """A run's settings with every default filled in: what its run_key hashes."""
-    out = {name: axis.default for name, axis in BASE_ONLY.items()}
-    out.update({name: axis.default for name, axis in AXES.items()})
+    """A run's settings with every default filled in (the table's axis columns)."""
+    out = {name: axis.default_value() for name, axis in BASE_ONLY.items()}
+    out.update({name: axis.default_value() for name, axis in AXES.items()})
     out.update(run)
     if out["command_delay"] is None:
         out["command_delay"] = 0 if out["mode"] == "lockstep" else 1
@@ -339,41 +382,49 @@ def resolve(run: dict) -> dict:
     return out
 
 
-def run_key(run: dict) -> str:
-    """sha256 of the run's full settings as canonical JSON (floats by repr), 20 hex digits."""
-    text = json.dumps(run, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
-
-
 # ----------------------------------------------------------------------------------------------
-# One run
+# One run: its LoopSettings and trajectory, built where the spec is read
+
+
+@dataclass(frozen=True)
+class Run:
+    """What a worker needs for one run, by content (no file is opened on a worker): the
+    loop's settings, the trajectory planned from the scenario, and ``key``, the sha256 of
+    both (a run's identity: it changes when a robot or scenario file's content does)."""
+
+    settings: LoopSettings
+    trajectory: Any
+    key: str
 
 
 @functools.lru_cache(maxsize=32)
-def _description(path: str | None) -> dict:
-    from arm_model import config_file
-    from arm_model.description import read_yaml
-    source = config_file("robot.yaml") if not path else Path(path).expanduser()
-    if path and not source.is_file():
-        source = config_file(path)
-    return {"path": str(source), "data": read_yaml(source)}
+def _description(path: str | None) -> tuple[str, str]:
+    """(resolved path, text) of a robot description: the suite's one file rule."""
+    from arm_model.paths import ConfigFileNotFound, resolve_config_path
+    try:
+        source = resolve_config_path(path or "", "robot.yaml")
+    except ConfigFileNotFound as error:
+        raise SpecError(str(error)) from None
+    return str(source), source.read_text()
 
 
 @functools.lru_cache(maxsize=64)
 def _robot(path: str | None, mass_scale: tuple | None = None, viscous: tuple | None = None,
            coulomb: tuple | None = None):
-    import copy
-
     from arm_model import Robot
-    described = _description(path)
-    data = copy.deepcopy(described["data"])
+    from arm_model.description import DescriptionError
+    source, text = _description(path)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise DescriptionError(f"{source}: not valid YAML ({exc})".replace("\n", " ")) from None
     joints = data.get("joints", []) if isinstance(data, dict) else []
     n = len(joints)
     for name, values in (("mass_scale", mass_scale), ("viscous", viscous),
                          ("coulomb", coulomb)):
         if values is not None and len(values) not in (1, n):
             raise SpecError(f"{name}: expected one number or a list of {n} (one per joint of "
-                            f"{described['path']}), got {len(values)}")
+                            f"{source}), got {len(values)}")
     for i, joint in enumerate(joints):
         if mass_scale is not None:
             scale = mass_scale[0] if len(mass_scale) == 1 else mass_scale[i]
@@ -384,7 +435,7 @@ def _robot(path: str | None, mass_scale: tuple | None = None, viscous: tuple | N
             friction["viscous"] = viscous[0] if len(viscous) == 1 else viscous[i]
         if coulomb is not None:
             friction["coulomb"] = coulomb[0] if len(coulomb) == 1 else coulomb[i]
-    return Robot.from_dict(data, described["path"])
+    return Robot.from_dict(data, source)
 
 
 def _tuple(value):
@@ -394,69 +445,90 @@ def _tuple(value):
 
 
 @functools.lru_cache(maxsize=32)
-def _plan(scenario: str, robot_path: str | None, spline: str, points: int | None):
-    from arm_planner.planner import DEFAULT_POINTS_PER_SEGMENT, make_plan
+def _plan(scenario: str, robot_path: str | None, spline: str, points: int):
+    from arm_planner.planner import make_plan
     from arm_planner.scenario import load_scenario, resolve as resolve_scenario
     robot = _robot(robot_path)
     loaded = load_scenario(resolve_scenario(scenario), robot)
-    return loaded, make_plan(loaded, robot, spline, points or DEFAULT_POINTS_PER_SEGMENT)
+    return loaded, make_plan(loaded, robot, spline, points)
 
 
-def _per_joint(value, n: int, name: str) -> np.ndarray:
-    array = np.full(n, float(value)) if not isinstance(value, (list, tuple)) else \
-        np.asarray(value, dtype=float)
-    if array.shape != (n,):
-        raise SpecError(f"{name}: expected one number or a list of {n}, got {array.size}")
-    return array
+def _per_joint(value, n: int, name: str) -> list:
+    values = list(value) if isinstance(value, (list, tuple)) else [float(value)] * n
+    if len(values) != n:
+        raise SpecError(f"{name}: expected one number or a list of {n}, got {len(values)}")
+    return values
 
 
 def gains_of(run: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Kp, Kv (n,) of a run: kp/kv, or wn/zeta (Kp = wn^2, Kv = 2 zeta wn), default 900/60."""
+    """Kp, Kv (n,) of a run: kp/kv (the controller's parameters), or wn/zeta (Kp = wn^2,
+    Kv = 2 zeta wn, zeta default 1)."""
     if run["wn"] is not None:
         zeta = 1.0 if run["zeta"] is None else run["zeta"]
         return np.full(n, run["wn"] ** 2), np.full(n, 2.0 * zeta * run["wn"])
-    kp = 900.0 if run["kp"] is None else run["kp"]
-    kv = 60.0 if run["kv"] is None else run["kv"]
-    return _per_joint(kp, n, "kp"), _per_joint(kv, n, "kv")
+    return (np.asarray(_per_joint(run["kp"], n, "kp")),
+            np.asarray(_per_joint(run["kv"], n, "kv")))
 
 
-def simulate(run: dict):
-    """The closed loop of one run: (LoopResult, plant robot, wall s of the loop alone)."""
-    from arm_motion.inproc import run_closed_loop
-    from arm_sim.disturbance import Disturbance, FlangeWrench
+def build(run: dict) -> Run:
+    """A resolved run's LoopSettings and trajectory: every axis onto the node parameter or
+    the model it names (the controller's model scaled by mass_scale, the plant's friction,
+    the payload as a flange wrench the controller is told of with payload_known)."""
     plant = _robot(run["robot"], None, _tuple(run["viscous"]), _tuple(run["coulomb"]))
     nominal = run["controller_robot"] or run["robot"]
     controller = _robot(nominal, _tuple(run["mass_scale"]))
     scenario, plan = _plan(run["scenario"], nominal, run["spline"], run["points_per_segment"])
     n = plant.n
     kp, kv = gains_of(run, n)
-    magnitude = _per_joint(run["disturbance_magnitude"], n, "disturbance_magnitude")
-    disturbance = Disturbance(run["disturbance"], magnitude, run["disturbance_start"],
-                              run["disturbance_frequency"], run["disturbance_seed"], n=n)
-    wrench = np.asarray(run["wrench"], dtype=float) + np.array([0, 0, run["payload_kg"] * G,
-                                                                0, 0, 0])
-    rate = run["rate_hz"]
-    duration = run["duration"] if run["duration"] is not None else plan.duration
+    wrench = [w + (run["payload_kg"] * G if i == 2 else 0.0) for i, w in enumerate(run["wrench"])]
+    simulator = {
+        "rate_hz": run["rate_hz"], "substeps": run["substeps"],
+        "mode": "lockstep" if run["command_delay"] == 0 else "realtime",
+        "duration": run["duration"] if run["duration"] is not None else plan.duration,
+        "initial_positions": [float(x) for x in scenario.initial_positions],
+        "disturbance_type": run["disturbance"],
+        "disturbance_magnitude": _per_joint(run["disturbance_magnitude"], n,
+                                            "disturbance_magnitude"),
+        "disturbance_frequency": run["disturbance_frequency"],
+        "disturbance_start": run["disturbance_start"],
+        "disturbance_seed": run["disturbance_seed"], "wrench": wrench}
+    told = {"control_law": run["law"], "kp": kp.tolist(), "kv": kv.tolist(),
+            "gravity_compensation": run["gravity_compensation"]}
+    if run["payload_known"]:
+        told["wrench"] = wrench
+    settings = LoopSettings.from_parameters(simulator, told, hold=run["hold"],
+                                            plant_robot=plant, controller_robot=controller)
+    trajectory = plan.trajectory
+    content = hashlib.sha256(settings.digest().encode())
+    for array in (trajectory.times, trajectory.positions, trajectory.velocities,
+                  trajectory.accelerations):
+        content.update(b"-" if array is None else np.ascontiguousarray(array).tobytes())
+    return Run(settings, trajectory, content.hexdigest()[:20])
+
+
+def run_key(run: dict) -> str:
+    """The identity of a resolved run: 20 hex digits of the sha256 of its settings and
+    trajectory by content (see Run)."""
+    return build(run).key
+
+
+def simulate(item: Run):
+    """The closed loop of one run: (LoopResult, wall s of the loop alone)."""
+    from arm_loop.run import run_closed_loop
     start = time.perf_counter()
-    result = run_closed_loop(
-        plant, controller, law=run["law"], kp=kp, kv=kv, trajectory=plan.trajectory,
-        rate_hz=rate, duration=duration + 1.0 / rate,  # and the state at t = duration
-        initial_positions=scenario.initial_positions, substeps=run["substeps"],
-        disturbance=disturbance, wrench=FlangeWrench(wrench),
-        controller_knows_wrench=run["payload_known"],
-        gravity=run["gravity_compensation"], command_delay=run["command_delay"],
-        hold=run["hold"])
-    return result, plant, time.perf_counter() - start
+    result = run_closed_loop(item.settings, item.trajectory)
+    return result, time.perf_counter() - start
 
 
-def run_one(run: dict) -> dict:
+def run_one(item: Run) -> dict:
     """One run as one row (see the module docstring). Never raises: a failure is the row's
     ``error``, with NaN metrics."""
+    from arm_motion.metrics import compute_metrics
     from arm_sim.compiled import flange_errors
-    row = {"run_key": run_key(run), "steps": 0, "wall_s": 0.0, "diverged": False,
+    row = {"run_key": item.key, "steps": 0, "wall_s": 0.0, "diverged": False,
            "diverged_at_s": math.nan, "error": ""}
     try:
-        result, plant, wall = simulate(run)
+        result, wall = simulate(item)
     except Exception as exc:  # noqa: BLE001 - every failure becomes the row's reason
         row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
         return row
@@ -466,20 +538,36 @@ def run_one(run: dict) -> dict:
         row["diverged"] = True
         row["diverged_at_s"] = float(result.divergence.t)
         row["error"] = str(result.divergence)
-    names = plant.joint_names
-    error = np.degrees(result.q_d - result.q)
-    values = [np.sqrt(np.mean(error ** 2, axis=0)), np.max(np.abs(error), axis=0), error[-1],
-              np.max(np.abs(result.tau_applied), axis=0)]
-    for prefix, per_joint in zip(("rms_deg", "max_deg", "final_deg", "max_torque"), values):
-        for name, value in zip(names, per_joint):
-            row[f"{prefix}_{name}"] = float(value)
-    position, orientation = flange_errors(plant.packed_model, np.ascontiguousarray(result.q),
-                                          np.ascontiguousarray(result.q_d))
-    orientation = np.degrees(orientation)
-    row["flange_position_rms_m"] = float(np.sqrt(np.mean(position ** 2)))
-    row["flange_position_max_m"] = float(np.max(position))
-    row["flange_orientation_rms_deg"] = float(np.sqrt(np.mean(orientation ** 2)))
-    row["flange_orientation_max_deg"] = float(np.max(orientation))
+    plant = item.settings.plant.robot
+    flange = flange_errors(plant.packed_model, np.ascontiguousarray(result.q),
+                           np.ascontiguousarray(result.q_d))
+    try:
+        metrics = compute_metrics(result.t, result.q, result.q_d, result.tau_applied, plant,
+                                  flange=flange)
+    except ValueError as exc:  # a diverged run's last torque may not be finite
+        row["error"] = row["error"] or f"{type(exc).__name__}: {exc}"
+        return row
+    row.update(metric_columns(metrics))
+    return row
+
+
+# the table's columns of compute_metrics' figures: column prefix -> metrics key
+JOINT_COLUMNS = {"rms_deg": "rms_error_deg", "max_deg": "max_abs_error_deg",
+                 "final_deg": "final_error_deg", "max_torque": "max_abs_torque_nm"}
+FLANGE_COLUMNS = {"flange_position_rms_m": ("position_error_m", "rms"),
+                  "flange_position_max_m": ("position_error_m", "max"),
+                  "flange_orientation_rms_deg": ("orientation_error_deg", "rms"),
+                  "flange_orientation_max_deg": ("orientation_error_deg", "max")}
+
+
+def metric_columns(metrics: dict) -> dict:
+    """compute_metrics' figures as a row's columns: per joint ``<prefix>_<joint>``, then the
+    flange's."""
+    row = {f"{prefix}_{name}": float(value) for prefix, key in JOINT_COLUMNS.items()
+           for name, value in zip(metrics["joint_names"], metrics[key])}
+    cartesian = metrics["cartesian"]
+    row.update({column: float(cartesian[kind][figure])
+                for column, (kind, figure) in FLANGE_COLUMNS.items()})
     return row
 
 
@@ -487,19 +575,20 @@ def run_one(run: dict) -> dict:
 def _warm() -> None:
     """Load the compiled loop once per process, so no run's wall_s holds numba's start-up."""
     from arm_model import Robot
-    from arm_motion.inproc import run_closed_loop
+    from arm_loop.run import run_closed_loop
     from arm_sim.compiled import flange_errors
     robot = Robot.default()
-    run_closed_loop(robot, duration=0.002)
+    run_closed_loop(LoopSettings.from_parameters({"duration": 0.002, "scenario_file": ""},
+                                                 plant_robot=robot, controller_robot=robot))
     flange_errors(robot.packed_model, np.zeros((1, robot.n)), np.zeros((1, robot.n)))
 
 
-def run_task(runs: list[tuple[int, dict]]) -> list[dict]:
-    """One Dask task: a group of (run_index, settings); the rows, each with its run_index."""
+def run_task(runs: list[tuple[int, Run]]) -> list[dict]:
+    """One Dask task: a group of (run_index, Run); the rows, each with its run_index."""
     _warm()
     rows = []
-    for index, run in runs:
-        row = run_one(run)
+    for index, item in runs:
+        row = run_one(item)
         row["run_index"] = index
         rows.append(row)
     return rows
@@ -573,15 +662,23 @@ class Table:
             elif name in self.list_axes:
                 kind = pa.list_(pa.float64())
             elif name in self.axes:
-                axis = AXES[name]
-                kind = pa.string() if axis.kind == "choice" else (
-                    pa.bool_() if axis.kind == "bool" else pa.float64())
-                if axis.kind == "vector6":
-                    kind = pa.list_(pa.float64())
+                kind = _column_type(AXES[name])
             else:
                 kind = pa.float64()
             fields.append(pa.field(name, kind))
         return pa.schema(fields)
+
+
+def _column_type(axis: Axis):
+    import pyarrow as pa
+    kind = axis.param.kind if axis.parameter else axis.kind
+    if kind in ("choice", "str"):
+        return pa.string()
+    if kind == "bool":
+        return pa.bool_()
+    if axis.parameter and axis.param.length:  # a wrench
+        return pa.list_(pa.float64())
+    return pa.float64()
 
 
 def read_results(out: str | Path):
@@ -633,21 +730,19 @@ class SweepSummary:
     interrupted: bool = False
 
 
-def _preflight(runs: list[dict]) -> None:
-    """Load every robot file and plan every scenario the runs name, once, here: a bad file or
-    scenario is the user's one-line error (exit 2), not a failed row per run."""
-    seen = set()
-    for run in runs:
-        nominal = run["controller_robot"] or run["robot"]
-        combination = (run["scenario"], run["robot"], nominal, run["spline"],
-                       run["points_per_segment"])
-        if combination not in seen:
-            seen.add(combination)
-            _robot(run["robot"])
-            _plan(run["scenario"], nominal, run["spline"], run["points_per_segment"])
+def _build_all(runs: list[dict]) -> list[Run]:
+    """Every run's Run, here where the spec is read: each robot file loaded and each
+    scenario planned once (a bad file or scenario is the user's one-line error, exit 2,
+    not a failed row per run); the workers then open no file."""
+    from arm_loop.settings import SettingsError
+    from arm_planner.errors import ScenarioError
+    try:
+        return [build(run) for run in runs]
+    except (SettingsError, ScenarioError) as error:
+        raise SpecError(str(error)) from None
 
 
-def _prepare_out(spec: Spec, spec_path: Path, out: Path, resume: bool):
+def _prepare_out(spec: Spec, out: Path, resume: bool):
     import pyarrow.parquet as pq
     out.mkdir(parents=True, exist_ok=True)
     results = out / RESULTS
@@ -658,36 +753,43 @@ def _prepare_out(spec: Spec, spec_path: Path, out: Path, resume: bool):
             raise SpecError(f"{results}: exists already: pass --resume to go on with it, or "
                             f"choose another --out")
         if copy.exists() and copy.read_text() != spec.text:
-            raise SpecError(f"{copy}: differs from {spec_path}: --resume needs the same spec")
+            raise SpecError(f"{copy}: differs from {spec.source}: --resume needs the same spec")
         existing = pq.read_table(results)
     if not copy.exists() or copy.read_text() != spec.text:
-        shutil.copyfile(spec_path, copy)
+        copy.write_text(spec.text)
     return existing
 
 
-def sweep(spec_path: str | Path, out: str | Path, *, scheduler: str | None = None,
-          workers: int | None = None, resume: bool = False, progress: bool = True,
+def sweep(spec: str | Path | Spec, out: str | Path, *, client=None, workers: int | None = None,
+          resume: bool = False, progress: bool = True,
           steps_per_task: int = 300_000) -> SweepSummary:
-    """Run a sweep (see the module docstring). workers: local worker processes (default one
-    per core), 0 = serially in this process without Dask. Ctrl-C writes the rows done so far
-    and re-raises KeyboardInterrupt."""
-    spec_path = Path(spec_path)
-    spec = load_spec(spec_path)
+    """Run a sweep (see the module docstring). spec: a spec file or a ``Spec``
+    (``load_spec``, ``parse_spec``). client: a ``distributed.Client`` of the caller's
+    cluster, used and left open (None: a LocalCluster of ``workers`` processes on 127.0.0.1,
+    default one per core, closed at the end; ``workers=0``: serially in this process,
+    without Dask). A run carries its robots and trajectory by content, so any worker of any
+    cluster that has the package can run it. --resume runs again every run whose key (its
+    content) is not in the table. Ctrl-C writes the rows done so far and re-raises
+    KeyboardInterrupt."""
+    spec = spec if isinstance(spec, Spec) else load_spec(spec)
     out = Path(out)
     runs = spec.runs()
-    _preflight(runs)
-    existing = _prepare_out(spec, spec_path, out, resume)
+    items = _build_all(runs)
+    existing = _prepare_out(spec, out, resume)
     done_keys = set(existing.column("run_key").to_pylist()) if existing is not None else set()
-    todo = [(i, run) for i, run in enumerate(runs) if run_key(run) not in done_keys]
+    todo = [(i, run) for i, run in enumerate(runs) if items[i].key not in done_keys]
     table = Table(out / RESULTS, spec, runs, existing)
     if workers is None:
         workers = os.cpu_count() or 1
-    tasks = group_runs(todo, 1 if workers == 0 else workers, steps_per_task)
+    if client is not None:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+    grouped = group_runs(todo, 1 if workers == 0 else workers, steps_per_task)
+    tasks = [[(i, items[i]) for i, _ in task] for task in grouped]
     summary = SweepSummary(out, len(runs), 0, len(runs) - len(todo), 0, 0, len(tasks))
     from tqdm import tqdm
     bar = tqdm(total=len(todo), unit="run", disable=not progress, desc="sweep", leave=True)
     try:
-        for rows in _execute(tasks, scheduler, workers):
+        for rows in _execute(tasks, client, workers):
             table.add(rows)
             bar.update(len(rows))
             summary.done += len(rows)
@@ -719,25 +821,26 @@ def local_cluster(workers: int):
 
 
 def _task_key(task) -> str:
-    text = json.dumps([[index, run_key(run)] for index, run in task])
+    text = json.dumps([[index, item.key] for index, item in task])
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def _execute(tasks, scheduler: str | None, workers: int):
-    """Yield each task's rows as it completes: serially, on a LocalCluster, or on a cluster."""
+def _execute(tasks, client, workers: int):
+    """Yield each task's rows as it completes: serially, on the caller's client, or on a
+    LocalCluster of ``workers`` made here."""
     if not tasks:
         return
-    if workers == 0 and scheduler is None:
+    if client is None and workers == 0:
         for task in tasks:
             yield run_task(task)
         return
     from dask.distributed import Client, as_completed
     cluster = None
-    if scheduler is None:
+    if client is None:
         cluster = local_cluster(workers)
-        client = Client(cluster)
+        own = client = Client(cluster)
     else:
-        client = Client(scheduler, timeout="30s")
+        own = None
     try:
         # a task's key names its content: the same runs give the same rows on any worker
         futures = [client.submit(run_task, task, key=f"arm-motion-sweep-{_task_key(task)}")
@@ -748,7 +851,8 @@ def _execute(tasks, scheduler: str | None, workers: int):
         finally:
             client.cancel(futures)
     finally:
-        client.close()
+        if own is not None:
+            own.close()
         if cluster is not None:
             cluster.close()
 

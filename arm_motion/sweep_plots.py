@@ -44,7 +44,7 @@ def report(out: Path) -> list[Path]:
     runs = spec.runs()
     by_index = {row["run_index"]: (row, runs[row["run_index"]]) for row in rows}
     numeric = [name for name in spec.axes
-               if sweeps.AXES[name].kind in ("number", "gains", "integer")
+               if sweeps.AXES[name].numeric
                and not any(isinstance(run[name], list) for _, run in by_index.values())]
     figures = []
     mapped = set()

@@ -1,6 +1,6 @@
 """The closed loop compiled whole: plant and controller stepped in one numba function.
 
-``run_loop`` does what ``arm_motion.inproc``'s Python loop (the readable reference) does, step
+``run_loop`` does what ``arm_loop.run``'s Python loop (the readable reference) does, step
 for step and with the same arithmetic: the controller's law (CTC eq. 42 or PD+G eq. 44, with
 or without G, saturated at the controller model's effort limits), the plant's period (the
 command saturated at the plant's limits plus the disturbance d(t_k), held over the period
@@ -150,7 +150,7 @@ def _rk4_zoh(model, q, qd, tau, wrench, h, substeps, data, stages, q_out, qd_out
 
 @njit(cache=True)
 def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, disturbed,
-          plant_wrench, ctl_model, law, gravity, kp, kv, ctl_limits, traj, known, delay,
+          plant_wrench, ctl_model, law, gravity, kp, kv, ctl_limits, traj, known, told, delay,
           continuous, q, qd, rows):
     """The closed loop over len(times) - 1 steps from the state (q, qd), written into
     ``rows`` = (q, qd, tau_applied, tau_command, q_d, qd_d, qdd_d), each (K, n).
@@ -183,7 +183,7 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
     a1, a2, a3, a4, v2, v3, v4, x = stages
     for k in range(steps):
         t = times[k]
-        _control(ctl_model, law, gravity, kp, kv, ctl_limits, traj, hold_q, known, plant_wrench,
+        _control(ctl_model, law, gravity, kp, kv, ctl_limits, traj, hold_q, known, told,
                  t, q, qd, out_q_d[k], out_qd_d[k], out_qdd_d[k], scratch, ctl_data, tau_command)
         out_q[k] = q
         out_qd[k] = qd
@@ -224,7 +224,7 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
                         # the last stage reads a piecewise-smooth reference from the left
                         st = np.nextafter(s + h, s)
                     _control(ctl_model, law, gravity, kp, kv, ctl_limits, traj, hold_q, known,
-                             plant_wrench, st, sq, sqd, ref[0], ref[1], ref[2], scratch,
+                             told, st, sq, sqd, ref[0], ref[1], ref[2], scratch,
                              ctl_data, stage_tau)
                     for j in range(n):
                         stage_tau[j] = _clip(stage_tau[j], plant_limits[j]) + disturbance[k, j]
@@ -260,13 +260,19 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
     return steps, _OK, 0, 0.0, 0.0
 
 
+def _wrench_triple(wrench) -> tuple:
+    """A FlangeWrench as the compiled loop reads it: (wrench (6,), start s, stop s)."""
+    return (np.ascontiguousarray(wrench.wrench, dtype=float), float(wrench.start),
+            float(wrench.stop))
+
+
 def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str = "zoh",
-             controller_knows_wrench: bool = False):
+             told_wrench=None):
     """``steps`` periods of ``plant`` (an arm_sim.plant.Plant, rk4, at its step 0) under
     ``controller`` (an arm_control.controller.Controller, its trajectory set), compiled.
 
-    The wrench is told to the controller's CTC when ``controller_knows_wrench`` and the
-    plant's wrench is active (as ``run_closed_loop`` does). Returns (t (K,), rows: q, qd,
+    told_wrench: the FlangeWrench the controller's CTC is told of (None: none), which
+    ``controller`` was built with (as ``run_closed_loop`` does). Returns (t (K,), rows: q, qd,
     tau_applied, tau_command, q_d, qd_d, qdd_d each (K, n), q_final (n,), qd_final (n,),
     divergence PlantDivergence | None), K the steps done. Raises ValueError for a non-finite
     command (as Plant.step does). The disturbance's generator advances by the draws the run
@@ -293,9 +299,8 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
         traj = (True, np.ascontiguousarray(trajectory.times),
                 np.ascontiguousarray(trajectory.positions), np.ascontiguousarray(table),
                 float(controller.start))
-    wrench = plant.wrench
-    plant_wrench = (np.ascontiguousarray(wrench.wrench, dtype=float), float(wrench.start),
-                    float(wrench.stop))
+    plant_wrench = _wrench_triple(plant.wrench)
+    told = _wrench_triple(told_wrench if told_wrench is not None else plant.wrench)
     rows = tuple(np.empty((steps, n)) for _ in range(7))
     q = np.array(plant.q, dtype=float)
     qd = np.array(plant.qd, dtype=float)
@@ -306,8 +311,8 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
         fast.unpack(controller.robot.packed_model), CTC if controller.law == "ctc" else PDG,
         bool(controller.gravity), np.asarray(controller.kp, dtype=float),
         np.asarray(controller.kv, dtype=float), np.asarray(controller.effort_limits, dtype=float),
-        traj, bool(controller_knows_wrench and wrench.active), int(command_delay),
-        hold == "continuous", q, qd, rows)
+        traj, told_wrench is not None, told, int(command_delay), hold == "continuous", q, qd,
+        rows)
     disturbance.torques(times[:done])  # the draws the run used, as the Python loop makes them
     names = plant.robot.joint_names
     if status == _BAD_COMMAND:

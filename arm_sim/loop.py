@@ -1,7 +1,7 @@
 """The simulator's stepping policy, ROS-free: what one control period does with the command that
 answered the current state, or with none when it did not come in time.
 
-The simulator node (commands over DDS) and the in-process runner (``arm_motion.inproc``,
+The simulator node (commands over DDS) and the in-process runner (``arm_loop.run``,
 commands from a function call) both step through ``SteppingPolicy.step``, so a lockstep run
 over DDS equals the in-process one by construction: the transports only move arrays.
 """
@@ -14,7 +14,7 @@ import numpy as np
 
 from arm_sim.plant import Plant, PlantDivergence
 
-MODES = ("lockstep", "realtime")
+from arm_control.laws import MODES  # noqa: F401 - the loop modes, defined once
 TIMEOUT_POLICIES = ("hold", "zero")
 DIVERGENCE_POLICIES = ("exit", "freeze")
 

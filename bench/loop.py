@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from arm_control.controller import Controller
+from arm_control.laws import LAWS
 from arm_control.reference import JointTrajectory
 from arm_model import Robot
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, loop_cpu,
                                   ros_environment, share_one_cpu)
 
@@ -47,15 +48,17 @@ def load(label: str) -> None:
 
 def in_process(robot: Robot, seconds: float) -> None:
     trajectory = JointTrajectory(robot.joint_names, [0.0], [TARGET])
-    run_closed_loop(robot, trajectory=trajectory, duration=0.2)  # load the compiled code
+    run_closed_loop(LoopSettings(PlantSettings(robot, duration=0.2), ControllerSettings(robot)),
+                    trajectory)  # load the compiled code
     start = time.perf_counter()
-    run_closed_loop(robot, trajectory=trajectory, duration=seconds)
+    run_closed_loop(LoopSettings(PlantSettings(robot, duration=seconds),
+                                 ControllerSettings(robot)), trajectory)
     wall = time.perf_counter() - start
     line("in process, CTC + RK4, steps/s", seconds * 1000.0 / wall, "steps/s", 20000.0, "higher")
 
 
 def controller_compute(robot: Robot) -> None:
-    for law in ("ctc", "pdg"):
+    for law in LAWS:
         controller = Controller(robot, law)
         controller.set_trajectory(JointTrajectory(robot.joint_names, [0.0, 1.0],
                                                   [np.zeros(6), TARGET], [np.zeros(6)] * 2), 0.0)

@@ -16,6 +16,7 @@ import time
 
 from arm_model import Robot
 from arm_planner import load_scenario, make_plan
+from arm_planner.spline import SPLINE_TYPES
 
 
 def timed(fn, repeat: int) -> list[float]:
@@ -32,7 +33,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="pick_place")
     parser.add_argument("--points", type=int, default=20, help="points per segment")
-    parser.add_argument("--spline", default="clamped", choices=["clamped", "natural"])
+    parser.add_argument("--spline", default="clamped", choices=SPLINE_TYPES)
     parser.add_argument("--repeat", type=int, default=50)
     parser.add_argument("--target-ms", type=float, default=50.0)
     args = parser.parse_args(argv)

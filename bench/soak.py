@@ -28,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from arm_control.laws import LAWS
 from arm_motion.orchestrator import RunOptions, prepare, write_parameters
 from arm_motion.processes import (NodeProcess, command, fresh_domain_id, release_domain_id,
                                   ros_environment, share_one_cpu)
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="sim time to run (realtime)")
     parser.add_argument("--scenario", default="pick_place")
-    parser.add_argument("--controller", default="ctc", choices=("ctc", "pdg"))
+    parser.add_argument("--controller", default="ctc", choices=LAWS)
     parser.add_argument("--sample-seconds", type=float, default=5.0, help="RSS sample period")
     parser.add_argument("--out", help="output directory (default: soak-<time> in the temp dir)")
     args = parser.parse_args(argv)

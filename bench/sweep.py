@@ -26,8 +26,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from arm_control.laws import KP_PAPER, KV_PAPER, LAWS  # noqa: E402
 from arm_model import Robot, fast  # noqa: E402
-from arm_motion.inproc import run_closed_loop  # noqa: E402
+from arm_loop import (ControllerSettings, LoopSettings, PlantSettings,  # noqa: E402
+                      run_closed_loop)
 
 
 def load() -> str:
@@ -70,7 +72,7 @@ def mujoco_loop(robot, scenario, plan, seconds: float):
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     model.dof_armature[:] = [j.motor.gear_ratio ** 2 * j.motor.rotor_inertia for j in robot.joints]
     data = mujoco.MjData(model)
-    kp, kv = np.full(robot.n, 900.0), np.full(robot.n, 60.0)
+    kp, kv = np.full(robot.n, KP_PAPER), np.full(robot.n, KV_PAPER)
     trajectory = plan.trajectory
     steps = int(round(seconds * 1000.0))
 
@@ -95,9 +97,11 @@ def bench_loop(args) -> None:
 
     def ours(engine, seconds):
         def run():
-            result = run_closed_loop(robot, law="ctc", trajectory=plan.trajectory,
-                                     duration=seconds, initial_positions=scenario.initial_positions,
-                                     engine=engine)
+            settings = LoopSettings(
+                PlantSettings(robot, duration=seconds,
+                              initial_positions=scenario.initial_positions),
+                ControllerSettings(robot, control_law="ctc"))
+            result = run_closed_loop(settings, plan.trajectory, engine=engine)
             return len(result.t)
         return run
 
@@ -200,7 +204,7 @@ def bench_sweep(args) -> None:
 
     from arm_motion import sweep as sweeps
     half = max(args.runs // 2, 1)
-    spec = {"base": {"scenario": "pick_place", "spline": "clamped"}, "grid": {"law": ["ctc", "pdg"]},
+    spec = {"base": {"scenario": "pick_place", "spline": "clamped"}, "grid": {"law": list(LAWS)},
             "sample": {"method": "lhs", "n": half, "seed": 1,
                        "ranges": {"mass_scale": [0.7, 1.3], "payload_kg": [0.0, 2.0]}}}
     print(f"3. sweep of {2 * half} pick-and-place runs (CTC and PD+G, model error and payload), "
@@ -266,15 +270,17 @@ def bench_sweep(args) -> None:
 
 _PLAIN = """
 from arm_model import Robot
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_control.reference import JointTrajectory
 import numpy as np, time
 robot = Robot.default()
 path = JointTrajectory(robot.joint_names, [0.0], [np.deg2rad([30, -45, 60, 20, 45, -30])])
-run_closed_loop(robot, trajectory=path, duration=0.01)
+def settings(duration):
+    return LoopSettings(PlantSettings(robot, duration=duration), ControllerSettings(robot))
+run_closed_loop(settings(0.01), path)
 start = time.perf_counter()
 for _ in range(30):
-    run_closed_loop(robot, trajectory=path, duration=10.0)
+    run_closed_loop(settings(10.0), path)
 print(time.perf_counter() - start)
 """
 

@@ -26,6 +26,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from arm_control.laws import LAWS, MODES
+
 PACKAGE = "arm_motion"
 
 
@@ -95,13 +97,13 @@ def planned_duration(scenario: str, params_file: str) -> float:
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("controller", default_value="ctc", choices=["ctc", "pdg"],
+        DeclareLaunchArgument("controller", default_value="ctc", choices=list(LAWS),
                               description="Control law: computed torque (ctc) or PD plus "
                                           "gravity (pdg)"),
         DeclareLaunchArgument("scenario", default_value="pick_place",
                               description="Scenario name (config/scenarios/<name>.yaml) or "
                                           "YAML file"),
-        DeclareLaunchArgument("mode", default_value="lockstep", choices=["lockstep", "realtime"],
+        DeclareLaunchArgument("mode", default_value="lockstep", choices=list(MODES),
                               description="Simulator clock: lockstep with the controller, or "
                                           "real time"),
         DeclareLaunchArgument("duration", default_value="",

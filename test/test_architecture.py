@@ -10,7 +10,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 CORES = ("arm_model", "arm_planner", "arm_control", "arm_sim")
-PACKAGES = (*CORES, "arm_ros", "arm_motion")
+PACKAGES = (*CORES, "arm_ros", "arm_loop", "arm_motion")
 ROS_MODULES = ("rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "trajectory_msgs",
                "rosgraph_msgs", "nav_msgs", "geometry_msgs", "builtin_interfaces", "tf2_msgs")
 # the only files that may import rclpy or message packages: the node adapters, the recorder
@@ -49,8 +49,12 @@ def test_import_rules(package):
         "arm_control": {"arm_model", "arm_ros"},
         "arm_planner": {"arm_model", "arm_ros", "arm_control"},  # it makes the controller's
         # trajectory type
-        "arm_sim": {"arm_model", "arm_ros", "arm_planner"},  # the node reads a scenario's start
-        "arm_motion": {*CORES, "arm_ros"},
+        # the node reads a scenario's start; the loop modes are the control laws' (their
+        # sampled-stability checks are made for them)
+        "arm_sim": {"arm_model", "arm_ros", "arm_planner", "arm_control"},
+        # the in-process runner and the one settings value of a run: both cores' schemas
+        "arm_loop": {*CORES, "arm_ros"},
+        "arm_motion": {*CORES, "arm_ros", "arm_loop"},
     }[package]
     for path in _files(package):
         rel = path.relative_to(ROOT).as_posix()
@@ -66,7 +70,7 @@ def test_import_rules(package):
 
 
 def test_nothing_depends_on_the_orchestration_package():
-    for path in [p for package in (*CORES, "arm_ros") for p in _files(package)] + [
+    for path in [p for package in (*CORES, "arm_ros", "arm_loop") for p in _files(package)] + [
             ROOT / "launch" / "arm.launch.py"]:
         assert "arm_motion" not in {_top(x) for x in _imports(path)}, path
 
@@ -180,3 +184,58 @@ def test_one_public_way_per_model_operation():
             text = path.read_text()
             for token in ("packed_model[", "_unpack", "._params"):
                 assert token not in text, f"{rel} reads the packed model ({token})"
+
+
+def test_the_in_process_runner_uses_only_the_ros_free_plumbing():
+    for path in _files("arm_loop"):
+        for module in (x for x in _imports(path) if x.startswith("arm_ros")):
+            assert f"{module.replace('.', '/')}.py" in ROS_FREE_PLUMBING or module == "arm_ros", \
+                (path, module)
+
+
+def _literals(path: Path):
+    """(line, value) of every tuple or list literal of constants in a file, and of every
+    float constant."""
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, (ast.Tuple, ast.List)) and len(node.elts) >= 2 and all(
+                isinstance(e, ast.Constant) for e in node.elts):
+            yield node.lineno, tuple(e.value for e in node.elts)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, float):
+            yield node.lineno, node.value
+
+
+def test_every_loop_choice_list_and_the_papers_gains_are_written_once():
+    """The choices of every schema parameter (laws, loop modes, disturbance kinds, policies,
+    integrators, splines) and the holds are one literal each in the whole code, and the
+    paper's Kp = 900 one constant (its Kv = 60 is a number of seconds elsewhere too, so a
+    literal cannot tell): everything else imports them."""
+    from arm_control.laws import KP_PAPER
+    from arm_loop.settings import HOLDS
+    from arm_motion.schemas import SCHEMAS
+    choice_lists = {tuple(p.choices) for schema in SCHEMAS.values() for p in schema
+                    if p.choices} | {tuple(HOLDS)}
+    places = {value: [] for value in choice_lists | {KP_PAPER}}
+    sources = [p for package in PACKAGES for p in _files(package)] + sorted(
+        (ROOT / "bench").glob("*.py")) + [ROOT / "launch" / "arm.launch.py"]
+    for path in sources:
+        for line, value in _literals(path):
+            if value in places and not isinstance(value, bool):
+                places[value].append(f"{path.relative_to(ROOT)}:{line}")
+    for value, where in places.items():
+        assert len(where) == 1, f"{value!r} is written in {where}: import it from one place"
+
+
+def test_the_loop_settings_hold_exactly_the_loop_parameters_of_the_two_nodes():
+    """LoopSettings' two sides are the simulator's and the controller's loop parameters (but
+    the files, made content, and the controller's copies of the plant's rate and mode)."""
+    import dataclasses
+
+    from arm_control.parameters import SCHEMA as CONTROLLER
+    from arm_loop.settings import ControllerSettings, PlantSettings
+    from arm_sim.parameters import SCHEMA as SIMULATOR
+    files = {"robot_description_file", "scenario_file"}
+    for side, schema in ((PlantSettings, SIMULATOR), (ControllerSettings, CONTROLLER)):
+        fields = [f.name for f in dataclasses.fields(side)]
+        expected = ["robot"] + [p.name for p in schema if p.loop and p.name not in files
+                                and not p.follows.startswith("arm_simulator.")]
+        assert fields == expected, side.__name__

@@ -1,4 +1,4 @@
-"""Closed-loop behaviour of the cores wired in one process (arm_motion.inproc).
+"""Closed-loop behaviour of the cores wired in one process (arm_loop).
 
 Truth is independent of the loop: the closed-form CTC error dynamics, static balances solved
 here from the model's B, G and J, and the sampled-PD stability bound.
@@ -10,8 +10,8 @@ from arm_control.controller import Controller
 from arm_control.reference import JointTrajectory, TrajectoryError
 from arm_model import Robot, config_file
 from arm_model.description import read_yaml
-from arm_motion.inproc import run_closed_loop
-from arm_sim.disturbance import Disturbance, FlangeWrench
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
+
 
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
 KP, KV = np.full(6, 900.0), np.full(6, 60.0)   # omega_n = 30 rad/s, critically damped
@@ -53,7 +53,8 @@ def _light_wrist(rotor_inertia):
 
 
 def test_ctc_step_response_reaches_the_target(robot):
-    run = run_closed_loop(robot, trajectory=_step(robot), kp=KP, kv=KV, duration=2.5)
+    run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.5),
+                                       ControllerSettings(robot, kp=KP, kv=KV)), _step(robot))
     after = run.t >= 2.0
     assert np.abs(np.rad2deg(run.e[after])).max() < 1e-10
     assert run.divergence is None
@@ -66,8 +67,8 @@ def test_ctc_error_follows_the_closed_form_error_dynamics(robot):
     # Sampled with a zero-order hold the loop departs from it by O(T): 4x less at 4x the rate.
     deviations = []
     for rate in (1000.0, 4000.0):
-        run = run_closed_loop(robot, trajectory=_step(robot), kp=KP, kv=KV, duration=1.0,
-                              rate_hz=rate)
+        run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=1.0, rate_hz=rate),
+                                           ControllerSettings(robot, kp=KP, kv=KV)), _step(robot))
         t = run.t[:, None]
         closed_form = (TARGET + 30.0 * TARGET * t) * np.exp(-30.0 * t)
         deviations.append(np.abs(run.e - closed_form).max())
@@ -76,8 +77,9 @@ def test_ctc_error_follows_the_closed_form_error_dynamics(robot):
 
 
 def test_continuous_ctc_follows_the_closed_form_to_integrator_accuracy(robot):
-    run = run_closed_loop(robot, trajectory=_step(robot), kp=KP, kv=KV, duration=1.0,
-                          hold="continuous")
+    run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=1.0),
+                                       ControllerSettings(robot, kp=KP, kv=KV), hold="continuous"),
+                          _step(robot))
     t = run.t[:, None]
     closed_form = (TARGET + 30.0 * TARGET * t) * np.exp(-30.0 * t)
     assert np.abs(run.e - closed_form).max() < 1e-6 * np.abs(TARGET).max()
@@ -87,26 +89,32 @@ def test_ctc_tracks_a_smooth_trajectory_from_matching_initial_conditions(robot):
     trajectory = _smooth(robot)
     q0, qd0, _ = trajectory.sample(0.0)
     # the paper's continuous-time set-up: RMS error below 1e-8 deg
-    run = run_closed_loop(robot, trajectory=trajectory, duration=2.0, hold="continuous",
-                          initial_positions=q0, initial_velocities=qd0)
+    run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0, initial_positions=q0,
+                                                     initial_velocities=qd0),
+                                       ControllerSettings(robot), hold="continuous"), trajectory)
     assert np.sqrt(np.mean(np.rad2deg(run.e) ** 2, axis=0)).max() < 1e-8
     # sampled at T with a hold, the torque lags the moving gravity and inertia terms: an
     # error proportional to T (here ~1e-4 deg at 1 kHz), halved at twice the rate
     rms = []
     for rate in (1000.0, 2000.0):
-        run = run_closed_loop(robot, trajectory=trajectory, duration=2.0, rate_hz=rate,
-                              initial_positions=q0, initial_velocities=qd0)
+        run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0, rate_hz=rate,
+                                                         initial_positions=q0,
+                                                         initial_velocities=qd0),
+                                           ControllerSettings(robot)), trajectory)
         rms.append(np.sqrt(np.mean(np.rad2deg(run.e) ** 2)))
     assert rms[0] < 1e-3
     assert 1.8 < rms[0] / rms[1] < 2.2
 
 
 def test_pd_gravity_converges_and_plain_pd_sags_by_its_static_balance(robot):
-    with_g = run_closed_loop(robot, law="pdg", trajectory=_step(robot), kp=KP, kv=KV,
-                             duration=3.0)
+    with_g = run_closed_loop(LoopSettings(PlantSettings(robot, duration=3.0),
+                                          ControllerSettings(robot, control_law="pdg", kp=KP,
+                                                             kv=KV)), _step(robot))
     assert np.abs(np.rad2deg(with_g.e[-1])).max() < 1e-9
-    without = run_closed_loop(robot, law="pdg", gravity=False, trajectory=_step(robot), kp=KP,
-                              kv=KV, duration=6.0)
+    without = run_closed_loop(LoopSettings(PlantSettings(robot, duration=6.0),
+                                           ControllerSettings(robot, control_law="pdg",
+                                                              gravity_compensation=False, kp=KP,
+                                                              kv=KV)), _step(robot))
     # at rest Kp e = G(q_d - e): the arm hangs below the target by that much
     expected = _static_error(lambda q: robot.gravity(q) / KP, TARGET)
     np.testing.assert_allclose(without.e[-1], expected, atol=1e-9)
@@ -122,37 +130,41 @@ def test_light_joint_diverges_at_a_low_rate_and_converges_at_a_high_one():
     from arm_control.laws import sampled_pd_bounds
     assert [i for i, _, _ in sampled_pd_bounds(light, np.zeros(6), KV, 1000.0, "lockstep")] == [5]
     assert sampled_pd_bounds(light, np.zeros(6), KV, 5000.0, "lockstep") == []
-    slow = run_closed_loop(light, law="pdg", trajectory=_step(light), kp=KP, kv=KV,
-                           duration=1.0, rate_hz=1000.0)
+    slow = run_closed_loop(LoopSettings(PlantSettings(light, duration=1.0, rate_hz=1000.0),
+                                        ControllerSettings(light, control_law="pdg", kp=KP,
+                                                           kv=KV)), _step(light))
     assert slow.divergence is not None and slow.divergence.joint == "joint6"
-    fast = run_closed_loop(light, law="pdg", trajectory=_step(light), kp=KP, kv=KV,
-                           duration=1.0, rate_hz=5000.0)
+    fast = run_closed_loop(LoopSettings(PlantSettings(light, duration=1.0, rate_hz=5000.0),
+                                        ControllerSettings(light, control_law="pdg", kp=KP,
+                                                           kv=KV)), _step(light))
     assert fast.divergence is None and np.abs(fast.e[-1]).max() < 1e-3
-    ctc = run_closed_loop(light, law="ctc", trajectory=_step(light), kp=KP, kv=KV,
-                          duration=2.0, rate_hz=1000.0)
+    ctc = run_closed_loop(LoopSettings(PlantSettings(light, duration=2.0, rate_hz=1000.0),
+                                       ControllerSettings(light, control_law="ctc", kp=KP, kv=KV)),
+                          _step(light))
     assert ctc.divergence is None and np.abs(np.rad2deg(ctc.e[-1])).max() < 1e-10
 
 
 def test_realtime_delay_halves_the_margin(robot):
     # one period of delay: the default wrist (B ~ 0.1) at 500 Hz has Kv T / B = 1.2 > 1 and
     # diverges; at 1 kHz (0.6) it holds, as measured on the prototype
-    slow = run_closed_loop(robot, law="pdg", trajectory=_step(robot), kp=KP, kv=KV,
-                           duration=2.0, rate_hz=500.0, command_delay=1)
+    pdg = ControllerSettings(robot, control_law="pdg", kp=KP, kv=KV)
+    slow = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0, rate_hz=500.0,
+                                                      mode="realtime"), pdg), _step(robot))
     assert slow.divergence is not None and slow.divergence.joint in ("joint4", "joint5", "joint6")
-    fast = run_closed_loop(robot, law="pdg", trajectory=_step(robot), kp=KP, kv=KV,
-                           duration=2.0, rate_hz=1000.0, command_delay=1)
+    fast = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0, rate_hz=1000.0,
+                                                      mode="realtime"), pdg), _step(robot))
     assert fast.divergence is None and np.abs(np.rad2deg(fast.e[-1])).max() < 1e-3
     # without the delay, 500 Hz is inside a < 2
-    lockstep = run_closed_loop(robot, law="pdg", trajectory=_step(robot), kp=KP, kv=KV,
-                               duration=2.0, rate_hz=500.0)
+    lockstep = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0, rate_hz=500.0),
+                                            pdg), _step(robot))
     assert lockstep.divergence is None
 
 
 def test_unmodelled_friction_leaves_ctc_in_the_coulomb_band(robot, friction_robot):
     # plant with friction, controller without: CTC converges until B Kp e balances the
     # Coulomb friction F_s of the creeping joints, the static balance of the two models
-    run = run_closed_loop(friction_robot, robot, trajectory=_step(robot), kp=KP, kv=KV,
-                          duration=4.0)
+    run = run_closed_loop(LoopSettings(PlantSettings(friction_robot, duration=4.0),
+                                       ControllerSettings(robot, kp=KP, kv=KV)), _step(robot))
     assert run.divergence is None
     coulomb = np.array([j.friction.coulomb for j in friction_robot.joints])
     balance = robot.inertia(run.q[-1]) @ (KP * run.e[-1])
@@ -164,27 +176,32 @@ def test_unmodelled_friction_leaves_ctc_in_the_coulomb_band(robot, friction_robo
 def test_mass_error_gives_the_predicted_bounded_error(robot):
     # controller's links 20 % heavier: at rest B^ Kp e = G(q) - G^(q), with q = q_d - e
     heavy = _scaled_masses(1.2)
-    run = run_closed_loop(robot, heavy, trajectory=_step(robot), kp=KP, kv=KV, duration=3.0)
+    run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=3.0),
+                                       ControllerSettings(heavy, kp=KP, kv=KV)), _step(robot))
     expected = _static_error(
         lambda q: np.linalg.solve(heavy.inertia(q), robot.gravity(q) - heavy.gravity(q)) / KP,
         TARGET)
     np.testing.assert_allclose(run.e[-1], expected, atol=1e-10)
     assert np.abs(expected).max() > 1e-4          # the error is real ...
-    tracking = run_closed_loop(robot, heavy, trajectory=_smooth(robot), duration=2.0,
-                               initial_positions=_smooth(robot).sample(0.0)[0],
-                               initial_velocities=_smooth(robot).sample(0.0)[1])
+    q0, qd0, _ = _smooth(robot).sample(0.0)
+    tracking = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0,
+                                                          initial_positions=q0,
+                                                          initial_velocities=qd0),
+                                            ControllerSettings(heavy)), _smooth(robot))
     assert np.abs(np.rad2deg(tracking.e)).max() < 1.0   # ... and bounded
 
 
 def test_payload_wrench_known_or_not_to_the_controller(robot):
-    payload = FlangeWrench([0.0, 0.0, 2.0 * 9.81, 0.0, 0.0, 0.0])
-    told = run_closed_loop(robot, trajectory=_step(robot), duration=2.5, wrench=payload,
-                           controller_knows_wrench=True)
+    payload = (0.0, 0.0, 2.0 * 9.81, 0.0, 0.0, 0.0)  # F_e, N and N m, base frame
+    told = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.5, wrench=payload),
+                                        ControllerSettings(robot, wrench=payload)),
+                           _step(robot))
     assert np.abs(np.rad2deg(told.e[-1])).max() < 1e-10
-    blind = run_closed_loop(robot, trajectory=_step(robot), duration=3.0, wrench=payload)
+    blind = run_closed_loop(LoopSettings(PlantSettings(robot, duration=3.0, wrench=payload),
+                                         ControllerSettings(robot)), _step(robot))
     # at rest B Kp e = J^T F_e (J from the kinematics)
     expected = _static_error(
-        lambda q: np.linalg.solve(robot.inertia(q), robot.jacobian(q).T @ payload.wrench) / KP,
+        lambda q: np.linalg.solve(robot.inertia(q), robot.jacobian(q).T @ np.array(payload)) / KP,
         TARGET)
     np.testing.assert_allclose(blind.e[-1], expected, atol=1e-10)
     assert np.abs(expected).max() > 1e-4
@@ -192,8 +209,9 @@ def test_payload_wrench_known_or_not_to_the_controller(robot):
 
 def test_step_disturbance_gives_its_static_error(robot):
     d = np.array([1.0, -2.0, 1.5, 0.2, -0.3, 0.1])
-    run = run_closed_loop(robot, trajectory=_step(robot), duration=3.0,
-                          disturbance=Disturbance("step", d, start=0.5, n=6))
+    plant = PlantSettings(robot, duration=3.0, disturbance_type="step",
+                          disturbance_magnitude=d, disturbance_start=0.5)
+    run = run_closed_loop(LoopSettings(plant, ControllerSettings(robot)), _step(robot))
     # B qdd + N = tau + d at rest: B Kp e = -d
     expected = _static_error(lambda q: -np.linalg.solve(robot.inertia(q), d) / KP, TARGET)
     np.testing.assert_allclose(run.e[-1], expected, atol=1e-10)
@@ -204,7 +222,8 @@ def test_step_disturbance_gives_its_static_error(robot):
 
 def test_before_any_trajectory_the_first_position_is_held(robot):
     q0 = np.array([0.2, -0.3, 0.4, 0.0, 0.3, -0.1])
-    run = run_closed_loop(robot, duration=0.5, initial_positions=q0)
+    run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=0.5, initial_positions=q0),
+                                       ControllerSettings(robot)))
     np.testing.assert_allclose(run.q_d, np.tile(q0, (len(run.t), 1)))
     np.testing.assert_allclose(run.q[-1], q0, atol=1e-12)
 
@@ -213,7 +232,9 @@ def test_trajectory_time_zero_is_its_start_stamp(robot):
     # a trajectory starting at sim time 0.25 s holds its first point before that
     trajectory = JointTrajectory(robot.joint_names, [0.0, 1.0], [np.zeros(6), TARGET],
                                  [np.zeros(6)] * 2)
-    run = run_closed_loop(robot, trajectory=trajectory, trajectory_start=0.25, duration=0.5)
+    run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=0.5),
+                                       ControllerSettings(robot)), trajectory,
+                          trajectory_start=0.25)
     np.testing.assert_array_equal(run.q_d[run.t < 0.25], 0.0)
     k = int(np.searchsorted(run.t, 0.4))
     expected = trajectory.sample(0.4 - 0.25)[0]
@@ -250,5 +271,6 @@ def test_effort_limits_saturate_the_command():
     for joint in data["joints"]:
         joint["limits"]["effort"] = 20.0
     limited = Robot.from_dict(data)
-    run = run_closed_loop(limited, trajectory=_step(limited), duration=0.2)
+    run = run_closed_loop(LoopSettings(PlantSettings(limited, duration=0.2),
+                                       ControllerSettings(limited)), _step(limited))
     assert np.abs(run.tau_command).max() == 20.0

@@ -4,7 +4,7 @@ dynamics; with the clamped spline a continuous-time CTC tracks to numerical prec
 import numpy as np
 import pytest
 
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_planner.planner import make_plan
 from arm_planner.scenario import load_scenario
 
@@ -16,9 +16,10 @@ def pick_place(robot):
 
 def _ctc(robot, scenario, spline, hold):
     plan = make_plan(scenario, robot, spline, 10)
-    result = run_closed_loop(robot, law="ctc", trajectory=plan.trajectory,
-                             duration=plan.duration, initial_positions=scenario.initial_positions,
-                             hold=hold)
+    plant = PlantSettings(robot, duration=plan.duration,
+                          initial_positions=scenario.initial_positions)
+    result = run_closed_loop(LoopSettings(plant, ControllerSettings(robot, control_law="ctc"),
+                                          hold=hold), plan.trajectory)
     return plan, result, np.degrees(np.sqrt(np.mean(result.e ** 2, axis=0)))
 
 

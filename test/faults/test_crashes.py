@@ -11,7 +11,7 @@ from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointSt
                        JointTrajectory, assert_clean_exit, log_text, stamp_ns)
 
 from arm_control.reference import JointTrajectory as Reference
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_ros import contract
 
 Q0 = np.array([0.1, -0.2, 0.3, 0.0, 0.4, -0.1])
@@ -183,10 +183,12 @@ def test_controller_keeps_following_after_the_planner_dies(launch, probe, robot)
     assert "no command within" not in log_text(simulator)
     assert probe.spin_until(lambda: any(stamp_ns(m) == int(duration * 1e9) for m in states), 10.0)
     final = next(m for m in states if stamp_ns(m) == int(duration * 1e9))
-    truth = run_closed_loop(robot, trajectory=reference, trajectory_start=start,
-                            duration=duration, initial_positions=q0)
-    assert np.abs(truth.q_final - q0).max() > 0.1   # the arm really moved
-    np.testing.assert_allclose(final.position, truth.q_final, atol=1e-12)
+    truth = run_closed_loop(LoopSettings(PlantSettings(robot, duration=duration,
+                                                       initial_positions=q0),
+                                         ControllerSettings(robot)), reference,
+                            trajectory_start=start)
+    assert np.abs(truth.q[-1] - q0).max() > 0.1   # the arm really moved
+    np.testing.assert_allclose(final.position, truth.q[-1], atol=1e-12)
     assert controller.poll() is None
     controller.signal(signal.SIGINT)
     assert_clean_exit(controller)

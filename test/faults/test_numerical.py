@@ -14,7 +14,7 @@ from nodeprobe import (effort_limited_description, LATCHED, NAMES, START_TIMEOUT
 
 from arm_control.reference import JointTrajectory as Reference
 from arm_model import IKError, config_file
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_ros import contract
 
 
@@ -25,7 +25,9 @@ def _cli(*args, env=None):
 
 def _track(robot, start, end):
     reference = Reference(NAMES, [0.0, 1.0], [start, end], np.zeros((2, 6)))
-    return run_closed_loop(robot, trajectory=reference, duration=1.2, initial_positions=start)
+    return run_closed_loop(LoopSettings(PlantSettings(robot, duration=1.2,
+                                                      initial_positions=start),
+                                        ControllerSettings(robot)), reference)
 
 
 def test_joint_path_through_the_wrist_singularity_is_tracked(robot):

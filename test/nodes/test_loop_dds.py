@@ -1,6 +1,6 @@
 """The closed loop over DDS: simulator and controller as real processes, in lockstep and realtime.
 
-The lockstep run must reproduce the same cores wired in one process (arm_motion.inproc)
+The lockstep run must reproduce the same cores wired in one process (arm_loop)
 to 1e-12, state by state, and the CTC step must settle below 1e-10 deg as in process.
 """
 import json
@@ -12,7 +12,7 @@ from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, JointState, JointTrajector
                        assert_clean_exit, log_text, stamp_ns)
 
 from arm_control.reference import JointTrajectory as Reference
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_ros import contract
 
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
@@ -21,7 +21,9 @@ Q0 = [0.1, -0.2, 0.3, 0.0, 0.2, -0.1]
 
 def _inproc(robot, times, positions, duration, velocities=None, start=0.0):
     reference = Reference(NAMES, times, positions, velocities)
-    return run_closed_loop(robot, trajectory=reference, duration=duration, initial_positions=Q0,
+    return run_closed_loop(LoopSettings(PlantSettings(robot, duration=duration,
+                                                      initial_positions=Q0),
+                                        ControllerSettings(robot)), reference,
                            trajectory_start=start)
 
 
@@ -72,10 +74,10 @@ def test_lockstep_over_dds_equals_the_inprocess_loop(launch, probe, robot, tmp_p
     assert steps in received, "the final state (t = duration) was not received"
     assert len(received) > 0.9 * steps, f"only {len(received)} of {steps + 1} states received"
     for k, msg in received.items():
-        q = truth.q_final if k == steps else truth.q[k]
-        qd = truth.qd_final if k == steps else truth.qd[k]
-        np.testing.assert_allclose(msg.position, q, rtol=0, atol=1e-12, err_msg=f"step {k}")
-        np.testing.assert_allclose(msg.velocity, qd, rtol=0, atol=1e-12, err_msg=f"step {k}")
+        np.testing.assert_allclose(msg.position, truth.q[k], rtol=0, atol=1e-12,
+                                   err_msg=f"step {k}")
+        np.testing.assert_allclose(msg.velocity, truth.qd[k], rtol=0, atol=1e-12,
+                                   err_msg=f"step {k}")
         effort = np.zeros(6) if k == 0 else truth.tau_applied[k - 1]
         np.testing.assert_allclose(msg.effort, effort, rtol=0, atol=1e-12, err_msg=f"step {k}")
         assert list(msg.name) == NAMES
@@ -134,8 +136,8 @@ def test_nodes_start_in_any_order_and_the_controller_restarts(launch, probe, rob
     assert_clean_exit(simulator)
     truth = _inproc(robot, times, positions, duration, velocities, start=0.001)
     final = _final(probe, states, duration)
-    np.testing.assert_allclose(final.position, truth.q_final, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(final.velocity, truth.qd_final, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final.position, truth.q[-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final.velocity, truth.qd[-1], rtol=0, atol=1e-12)
     assert "no command within" not in log_text(simulator)
     second.signal(signal.SIGINT)
     assert_clean_exit(second)
@@ -166,7 +168,6 @@ def test_gains_file_disturbance_and_wrench_over_dds_equal_inprocess(launch, prob
     # the shipped parameter file, with a seeded noise disturbance and a payload wrench the
     # controller is told of: node plumbing and YAML types, checked against the cores
     from arm_model import config_file
-    from arm_sim.disturbance import Disturbance, FlangeWrench
     duration = 1.0
     magnitude = [0.5, 0.5, 0.3, 0.05, 0.05, 0.02]
     wrench = [0.0, 0.0, 15.0, 0.2, 0.0, 0.0]
@@ -183,13 +184,14 @@ def test_gains_file_disturbance_and_wrench_over_dds_equal_inprocess(launch, prob
          "wrench_stop": 0.7}, params_file=gains)
     probe.spin_until(lambda: simulator.poll() is not None, START_TIMEOUT + 30.0)
     assert_clean_exit(simulator)
-    truth = run_closed_loop(robot, trajectory=Reference(NAMES, [0.0], [TARGET]),
-                            duration=duration, initial_positions=Q0,
-                            disturbance=Disturbance("noise", magnitude, seed=42, n=6),
-                            wrench=FlangeWrench(wrench, 0.2, 0.7), controller_knows_wrench=True)
+    plant = PlantSettings(robot, duration=duration, initial_positions=Q0,
+                          disturbance_type="noise", disturbance_magnitude=magnitude,
+                          disturbance_seed=42, wrench=wrench, wrench_start=0.2, wrench_stop=0.7)
+    told = ControllerSettings(robot, wrench=wrench, wrench_start=0.2, wrench_stop=0.7)
+    truth = run_closed_loop(LoopSettings(plant, told), Reference(NAMES, [0.0], [TARGET]))
     final = _final(probe, states, duration)
-    np.testing.assert_allclose(final.position, truth.q_final, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(final.velocity, truth.qd_final, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final.position, truth.q[-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(final.velocity, truth.qd[-1], rtol=0, atol=1e-12)
     # the noise really acted: the applied torque differs from the command by it
     assert np.abs(truth.tau_applied - truth.tau_command).max() > 0.1
     controller.signal(signal.SIGINT)

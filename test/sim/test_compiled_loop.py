@@ -1,5 +1,5 @@
 """The compiled closed loop (arm_sim.compiled) against the Python loop it replaces
-(arm_motion.inproc, engine="python"), the readable reference: every feature, to 1e-12.
+(arm_loop.run, engine="python"), the readable reference: every feature, to 1e-12.
 
 The reference is the loop through the Plant and Controller objects, each of which the other
 test folders hold against physics (closed-form CTC error dynamics, static balances, energy,
@@ -11,10 +11,10 @@ import pytest
 from arm_control.reference import JointTrajectory
 from arm_model import Robot, config_file, fast
 from arm_model.description import read_yaml
-from arm_motion.inproc import run_closed_loop
+from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
 from arm_motion.metrics import cartesian_errors
 from arm_sim import compiled
-from arm_sim.disturbance import Disturbance, FlangeWrench
+from arm_sim.disturbance import Disturbance
 from arm_sim.plant import PlantDivergence, seconds, step_time_ns
 
 TARGET = np.deg2rad([30.0, -20.0, 40.0, 10.0, -30.0, 20.0])
@@ -49,60 +49,78 @@ def _step(names):
 ROBOT = _robot()
 NAMES = ROBOT.joint_names
 
-# name -> keyword arguments of run_closed_loop (besides the robot); each one feature
+# name -> the case's plant and controller settings (fields of PlantSettings and
+# ControllerSettings besides the robot), robots, trajectory and hold; each one feature
 CASES = {
     "ctc step": dict(trajectory=_step(NAMES)),
-    "pdg step": dict(law="pdg", trajectory=_step(NAMES)),
-    "pdg without gravity": dict(law="pdg", gravity=False, trajectory=_step(NAMES)),
+    "pdg step": dict(controller=dict(control_law="pdg"), trajectory=_step(NAMES)),
+    "pdg without gravity": dict(controller=dict(control_law="pdg", gravity_compensation=False),
+                                trajectory=_step(NAMES)),
     "ctc smooth path, started late": dict(trajectory=_smooth(NAMES), trajectory_start=0.05),
-    "hold the first position (no trajectory)": dict(law="pdg"),
-    "per-joint gains": dict(trajectory=_step(NAMES), kp=np.linspace(400.0, 1600.0, 6),
-                            kv=np.linspace(40.0, 80.0, 6)),
+    "hold the first position (no trajectory)": dict(controller=dict(control_law="pdg")),
+    "per-joint gains": dict(trajectory=_step(NAMES), controller=dict(
+        kp=np.linspace(400.0, 1600.0, 6), kv=np.linspace(40.0, 80.0, 6))),
     "saturation": dict(plant_robot=_robot(effort=8.0), trajectory=_step(NAMES)),
-    "saturation, pdg": dict(plant_robot=_robot(effort=8.0), law="pdg",
+    "saturation, pdg": dict(plant_robot=_robot(effort=8.0), controller=dict(control_law="pdg"),
                             trajectory=_step(NAMES)),
     "friction": dict(plant_robot=_robot(friction=True), trajectory=_smooth(NAMES)),
     "wrong controller model": dict(controller_robot=_robot(mass_factor=1.3),
                                    trajectory=_smooth(NAMES)),
-    "disturbance step": dict(trajectory=_step(NAMES), disturbance=Disturbance(
-        "step", np.linspace(-2.0, 2.0, 6), start=0.1)),
-    "disturbance sine": dict(trajectory=_smooth(NAMES), disturbance=Disturbance(
-        "sine", np.full(6, 1.5), start=0.05, frequency=7.0)),
-    "disturbance noise": dict(trajectory=_smooth(NAMES), disturbance=Disturbance(
-        "noise", np.full(6, 0.8), start=0.02, seed=7)),
-    "disturbance noise, pdg": dict(law="pdg", trajectory=_step(NAMES), disturbance=Disturbance(
-        "noise", np.linspace(0.1, 1.0, 6), seed=3)),
-    "wrench unknown to the controller": dict(trajectory=_smooth(NAMES), wrench=FlangeWrench(
-        [0.0, 0.0, 19.62, 0.3, 0.0, -0.2], start=0.1, stop=0.4)),
+    "disturbance step": dict(trajectory=_step(NAMES), plant=dict(
+        disturbance_type="step", disturbance_magnitude=np.linspace(-2.0, 2.0, 6),
+        disturbance_start=0.1)),
+    "disturbance sine": dict(trajectory=_smooth(NAMES), plant=dict(
+        disturbance_type="sine", disturbance_magnitude=np.full(6, 1.5), disturbance_start=0.05,
+        disturbance_frequency=7.0)),
+    "disturbance noise": dict(trajectory=_smooth(NAMES), plant=dict(
+        disturbance_type="noise", disturbance_magnitude=np.full(6, 0.8), disturbance_start=0.02,
+        disturbance_seed=7)),
+    "disturbance noise, pdg": dict(controller=dict(control_law="pdg"), trajectory=_step(NAMES),
+                                   plant=dict(disturbance_type="noise", disturbance_seed=3,
+                                              disturbance_magnitude=np.linspace(0.1, 1.0, 6))),
+    "wrench unknown to the controller": dict(trajectory=_smooth(NAMES), plant=dict(
+        wrench=(0.0, 0.0, 19.62, 0.3, 0.0, -0.2), wrench_start=0.1, wrench_stop=0.4)),
     "wrench known to the controller": dict(
-        trajectory=_smooth(NAMES), controller_knows_wrench=True,
-        wrench=FlangeWrench([5.0, -3.0, 19.62, 0.3, 0.1, -0.2], start=0.1)),
-    "command delay": dict(trajectory=_step(NAMES), command_delay=1),
-    "command delay, pdg": dict(law="pdg", trajectory=_step(NAMES), command_delay=1),
-    "substeps": dict(trajectory=_smooth(NAMES), substeps=3),
-    "slow rate": dict(trajectory=_smooth(NAMES), rate_hz=250.0),
-    "odd rate": dict(trajectory=_smooth(NAMES), rate_hz=333.0),
-    "initial velocities": dict(trajectory=_step(NAMES), initial_velocities=np.full(6, 0.3)),
+        trajectory=_smooth(NAMES),
+        plant=dict(wrench=(5.0, -3.0, 19.62, 0.3, 0.1, -0.2), wrench_start=0.1),
+        controller=dict(wrench=(5.0, -3.0, 19.62, 0.3, 0.1, -0.2), wrench_start=0.1)),
+    "wrench told otherwise than applied": dict(
+        trajectory=_smooth(NAMES), plant=dict(wrench=(0.0, 0.0, 19.62, 0.0, 0.0, 0.0)),
+        controller=dict(wrench=(0.0, 0.0, 9.81, 0.0, 0.0, 0.0), wrench_start=0.2)),
+    "command delay": dict(trajectory=_step(NAMES), plant=dict(mode="realtime")),
+    "command delay, pdg": dict(controller=dict(control_law="pdg"), trajectory=_step(NAMES),
+                               plant=dict(mode="realtime")),
+    "substeps": dict(trajectory=_smooth(NAMES), plant=dict(substeps=3)),
+    "slow rate": dict(trajectory=_smooth(NAMES), plant=dict(rate_hz=250.0)),
+    "odd rate": dict(trajectory=_smooth(NAMES), plant=dict(rate_hz=333.0)),
+    "initial velocities": dict(trajectory=_step(NAMES),
+                               plant=dict(initial_velocities=np.full(6, 0.3))),
     "hold continuous": dict(trajectory=_smooth(NAMES), hold="continuous"),
     "hold continuous, pdg, disturbed, known wrench, substeps": dict(
-        law="pdg", trajectory=_smooth(NAMES), hold="continuous", substeps=2,
-        disturbance=Disturbance("noise", np.full(6, 0.5), seed=11),
-        wrench=FlangeWrench([0.0, 0.0, 9.81, 0.0, 0.0, 0.0]), controller_knows_wrench=True),
+        controller=dict(control_law="pdg", wrench=(0.0, 0.0, 9.81, 0.0, 0.0, 0.0)),
+        trajectory=_smooth(NAMES), hold="continuous",
+        plant=dict(substeps=2, disturbance_type="noise", disturbance_magnitude=np.full(6, 0.5),
+                   disturbance_seed=11, wrench=(0.0, 0.0, 9.81, 0.0, 0.0, 0.0))),
     "hold continuous, saturated": dict(plant_robot=_robot(effort=8.0), hold="continuous",
                                        trajectory=_step(NAMES)),
 }
 
 
+def _settings(case, duration=0.7, **plant) -> LoopSettings:
+    spec = CASES[case]
+    plant_robot = spec.get("plant_robot", ROBOT)
+    return LoopSettings(
+        PlantSettings(plant_robot, **{"initial_positions": Q0, "duration": duration,
+                                      **spec.get("plant", {}), **plant}),
+        ControllerSettings(spec.get("controller_robot", plant_robot),
+                           **spec.get("controller", {})),
+        hold=spec.get("hold", "zoh"))
+
+
 def _run(engine, case, duration=0.7):
-    arguments = dict(CASES[case])
-    plant = arguments.pop("plant_robot", ROBOT)
-    controller = arguments.pop("controller_robot", None)
-    for key in ("disturbance",):  # each engine gets its own generator, seeded alike
-        if key in arguments:
-            d = arguments[key]
-            arguments[key] = Disturbance(d.kind, d.magnitude, d.start, d.frequency, d.seed)
-    arguments.setdefault("initial_positions", Q0)
-    return run_closed_loop(plant, controller, duration=duration, engine=engine, **arguments)
+    spec = CASES[case]
+    return run_closed_loop(_settings(case, duration), spec.get("trajectory"),
+                           trajectory_start=spec.get("trajectory_start", 0.0), engine=engine)
 
 
 def _assert_equal(fast_run, reference):
@@ -117,7 +135,9 @@ def test_compiled_loop_equals_the_python_loop(case):
     reference = _run("python", case)
     fast_run = _run("compiled", case)
     assert reference.divergence is None and fast_run.divergence is None
-    assert len(reference.t) == int(round(0.7 * CASES[case].get("rate_hz", 1000.0)))
+    # the states at t = 0 .. 0.7 s, as the simulator node publishes them
+    rate = CASES[case].get("plant", {}).get("rate_hz", 1000.0)
+    assert len(reference.t) == int(round(0.7 * rate)) + 1
     _assert_equal(fast_run, reference)
     # the run must be one where the feature acts: the arm moves and the torques are not zero
     assert np.max(np.abs(reference.tau_applied)) > 0.1
@@ -128,29 +148,44 @@ def test_saturation_is_reached_in_its_case():
     assert np.max(np.abs(run.tau_applied)) == pytest.approx(8.0, abs=1e-12)
 
 
-def test_noise_generator_advances_as_the_python_loop_advances_it():
-    """Both engines draw from the Disturbance the caller passed, one draw per step."""
-    used = {}
-    for engine in ("python", "compiled"):
-        d = Disturbance("noise", np.full(6, 0.5), seed=21)
-        run_closed_loop(ROBOT, trajectory=_step(NAMES), duration=0.1, disturbance=d,
-                        initial_positions=Q0, engine=engine)
-        used[engine] = d.torque(1.0)
-    np.testing.assert_array_equal(used["compiled"], used["python"])
+def _noise_run(rate_hz, kv, duration):
+    """compiled.run_loop on a plant with a noise disturbance; (LoopResult-like tuple, the
+    disturbance it drew from)."""
+    from arm_control.controller import Controller
+    from arm_sim.plant import Plant
+    d = Disturbance("noise", np.full(6, 0.5), seed=21)
+    plant = Plant(ROBOT, Q0, rate_hz=rate_hz, disturbance=d)
+    controller = Controller(ROBOT, "pdg", np.full(6, 900.0), np.full(6, kv))
+    controller.set_trajectory(_step(NAMES), 0.0, plant.q)
+    steps = int(round(duration * rate_hz))
+    return compiled.run_loop(plant, controller, steps), d
 
 
-def _diverging(engine, **extra):
+@pytest.mark.parametrize("rate_hz, kv, duration", [(1000.0, 60.0, 0.1), (100.0, 600.0, 5.0)],
+                         ids=["whole run", "diverged"])
+def test_the_noise_generator_advances_by_the_steps_the_loop_ran(rate_hz, kv, duration):
+    """One draw per step the loop ran, as Plant.step makes them: the caller's generator
+    then gives what a fresh one gives after that many draws."""
+    (t, *_), d = _noise_run(rate_hz, kv, duration)
+    fresh = Disturbance("noise", np.full(6, 0.5), seed=21)
+    fresh.torques(t)
+    np.testing.assert_array_equal(d.torque(10.0), fresh.torque(10.0))
+
+
+def _diverging(engine, mode="lockstep"):
     """PD+G with Kv T / B_ii far beyond 2 at 100 Hz: the sampled loop blows up."""
-    d = Disturbance("noise", np.full(6, 0.5), seed=5)
-    return run_closed_loop(ROBOT, law="pdg", kp=np.full(6, 900.0), kv=np.full(6, 600.0),
-                           trajectory=_step(NAMES), rate_hz=100.0, duration=5.0,
-                           initial_positions=Q0, disturbance=d, engine=engine, **extra)
+    plant = PlantSettings(ROBOT, rate_hz=100.0, duration=5.0, initial_positions=Q0, mode=mode,
+                          disturbance_type="noise", disturbance_magnitude=np.full(6, 0.5),
+                          disturbance_seed=5)
+    told = ControllerSettings(ROBOT, control_law="pdg", kp=np.full(6, 900.0),
+                              kv=np.full(6, 600.0))
+    return run_closed_loop(LoopSettings(plant, told), _step(NAMES), engine=engine)
 
 
-@pytest.mark.parametrize("extra", [{}, {"command_delay": 1}], ids=["lockstep", "delay"])
-def test_divergence_ends_both_loops_at_the_same_step_with_the_same_error(extra):
-    reference = _diverging("python", **extra)
-    fast_run = _diverging("compiled", **extra)
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"], ids=["lockstep", "delay"])
+def test_divergence_ends_both_loops_at_the_same_step_with_the_same_error(mode):
+    reference = _diverging("python", mode)
+    fast_run = _diverging("compiled", mode)
     assert isinstance(reference.divergence, PlantDivergence)
     assert isinstance(fast_run.divergence, PlantDivergence)
     assert str(fast_run.divergence) == str(reference.divergence)
@@ -161,12 +196,15 @@ def test_divergence_ends_both_loops_at_the_same_step_with_the_same_error(extra):
 
 
 def test_non_finite_state_divergence_has_the_same_message():
-    """Velocities so large the first step overflows: 'state is not finite' from both."""
+    """Velocities so large the first step overflows (their Coriolis terms, qd^2, pass the
+    largest double) under PD+G, whose command stays finite: 'state is not finite' from
+    both."""
     messages = []
     for engine in ("python", "compiled"):
-        run = run_closed_loop(ROBOT, law="pdg", kp=np.full(6, 1e300), kv=np.zeros(6),
-                              trajectory=_step(NAMES), duration=0.01, initial_positions=Q0,
-                              engine=engine)
+        plant = PlantSettings(ROBOT, duration=0.01, initial_positions=Q0,
+                              initial_velocities=np.full(6, 1e200))
+        run = run_closed_loop(LoopSettings(plant, ControllerSettings(ROBOT, control_law="pdg")),
+                              _step(NAMES), engine=engine)
         messages.append(str(run.divergence))
         assert len(run.t) == 1
     assert messages[0] == messages[1]
@@ -212,16 +250,4 @@ def test_flange_errors_equal_the_metrics(rng):
 
 def test_unknown_engine_is_refused():
     with pytest.raises(ValueError, match="engine: expected one of"):
-        run_closed_loop(ROBOT, duration=0.01, engine="fortran")
-
-
-def test_a_diverged_run_advances_the_generator_by_the_steps_it_ran():
-    used = {}
-    for engine in ("python", "compiled"):
-        d = Disturbance("noise", np.full(6, 0.5), seed=5)
-        run = run_closed_loop(ROBOT, law="pdg", kp=np.full(6, 900.0), kv=np.full(6, 600.0),
-                              trajectory=_step(NAMES), rate_hz=100.0, duration=5.0,
-                              initial_positions=Q0, disturbance=d, engine=engine)
-        assert run.divergence is not None
-        used[engine] = d.torque(10.0)
-    np.testing.assert_array_equal(used["compiled"], used["python"])
+        run_closed_loop(_settings("ctc step"), engine="fortran")

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
+from arm_model import config_file
 from arm_motion import orchestrator
 from arm_motion.bag import read_bag
 from arm_motion.metrics import metrics_from_bag
@@ -68,7 +69,7 @@ def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, do
 
 @pytest.mark.timeout(120)
 def test_a_node_that_fails_makes_the_run_fail_with_its_log(tmp_path, short_step, domain_env):
-    gains = yaml.safe_load((orchestrator.config_file("gains.yaml")).read_text())
+    gains = yaml.safe_load((config_file("gains.yaml")).read_text())
     # a value only the node can check (the orchestrator checks every value against its
     # schema before any start; that the joints are the model's is for the node)
     gains["arm_controller"]["ros__parameters"]["joints"] = [f"joint{i}" for i in range(1, 6)] + [

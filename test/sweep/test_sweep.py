@@ -20,10 +20,9 @@ from arm_model import Robot, config_file
 from arm_model.description import read_yaml
 from arm_motion import cli
 from arm_motion import sweep as sweeps
-from arm_motion.inproc import run_closed_loop
+from arm_loop import LoopSettings, run_closed_loop
 from arm_planner.planner import make_plan
 from arm_planner.scenario import load_scenario, resolve
-from arm_sim.disturbance import FlangeWrench
 
 ARM_MOTION = str(Path(sys.executable).with_name("arm-motion"))
 SMALL = {"base": {"scenario": "step", "law": "pdg", "duration": 0.3},
@@ -122,10 +121,11 @@ def test_a_row_is_the_run_it_names(tmp_path):
     controller = Robot.from_dict(data)
     scenario = load_scenario(resolve("pick_place"), controller)
     plan = make_plan(scenario, controller, "clamped", 10)
-    truth = run_closed_loop(plant, controller, law="ctc", trajectory=plan.trajectory,
-                            rate_hz=500.0, duration=0.8 + 1 / 500.0,
-                            initial_positions=scenario.initial_positions,
-                            wrench=FlangeWrench([0, 0, 1.5 * 9.81, 0, 0, 0]), engine="python")
+    settings = LoopSettings.from_parameters(
+        {"rate_hz": 500.0, "duration": 0.8, "initial_positions": list(scenario.initial_positions),
+         "wrench": [0, 0, 1.5 * 9.81, 0, 0, 0]}, {"control_law": "ctc"}, plant_robot=plant,
+        controller_robot=controller)
+    truth = run_closed_loop(settings, plan.trajectory, engine="python")
     error = np.degrees(truth.q_d - truth.q)
     assert row["steps"] == len(truth.t) == 401
     assert row["mass_scale"] == 1.25 and row["payload_kg"] == 1.5
