@@ -776,6 +776,11 @@ def sweep(spec: str | Path | Spec, out: str | Path, *, client=None, workers: int
     runs = spec.runs()
     items = _build_all(runs)
     existing = _prepare_out(spec, out, resume)
+    if existing is not None:  # rows of runs whose content has changed since are stale
+        import pyarrow as pa
+        import pyarrow.compute as pc
+        existing = existing.filter(pc.is_in(existing.column("run_key"),
+                                            value_set=pa.array([item.key for item in items])))
     done_keys = set(existing.column("run_key").to_pylist()) if existing is not None else set()
     todo = [(i, run) for i, run in enumerate(runs) if items[i].key not in done_keys]
     table = Table(out / RESULTS, spec, runs, existing)

@@ -53,8 +53,12 @@ def _end(process: subprocess.Popen) -> None:
 
 
 @pytest.fixture
-def cluster(tmp_path):
-    """(scheduler address, [worker processes]); all ended by PID afterwards."""
+def cluster(tmp_path, request):
+    """(scheduler address, [worker processes]); all ended by PID afterwards. A test marked
+    ``hidden(folder)`` gets one worker that runs in a mount namespace of its own where
+    ``folder`` is an empty tmpfs, from another working directory: a machine that has the
+    package but not the user's files."""
+    hidden = request.node.get_closest_marker("hidden")
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     info = tmp_path / "scheduler.json"
@@ -62,10 +66,11 @@ def cluster(tmp_path):
     logs.mkdir()
     started = []
 
-    def start(name, args):
+    def start(name, args, wrap=()):
         log = open(logs / f"{name}.log", "w")
-        process = subprocess.Popen([str(BIN / "dask"), *args], stdout=log,
-                                   stderr=subprocess.STDOUT, start_new_session=True)
+        process = subprocess.Popen([*wrap, str(BIN / "dask"), *args], stdout=log,
+                                   stderr=subprocess.STDOUT, start_new_session=True,
+                                   cwd=tmp_path)
         started.append(process)
         return process
 
@@ -79,13 +84,22 @@ def cluster(tmp_path):
             time.sleep(0.1)
         assert info.exists(), (logs / "scheduler.log").read_text()
         assert json.loads(info.read_text())["address"] == address
+        wrap = ()
+        if hidden is not None:
+            folder, elsewhere = hidden.args[0](tmp_path), tmp_path / "elsewhere"
+            elsewhere.mkdir()
+            folder.mkdir(parents=True, exist_ok=True)
+            # unshare execs the shell, which execs the worker: one PID to end
+            wrap = ("unshare", "--mount", "--propagation", "private", "sh", "-c",
+                    f'mount -t tmpfs none "{folder}" && cd "{elsewhere}" && exec "$0" "$@"')
         workers = [start(f"worker{i}", ["worker", address, "--host", "127.0.0.1",
                                         "--nthreads", "1", "--no-nanny", "--no-dashboard",
                                         "--dashboard-address", "127.0.0.1:0",
-                                        "--name", f"w{i}"]) for i in range(2)]
+                                        "--name", f"w{i}"], wrap if i == 0 else ())
+                   for i in range(1 if hidden is not None else 2)]
         from dask.distributed import Client
         with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=60)
+            client.wait_for_workers(len(workers), timeout=60)
             for worker in client.scheduler_info()["workers"]:
                 assert worker.startswith("tcp://127.0.0.1:")
         assert_loopback_only([p.pid for p in started])
@@ -137,3 +151,60 @@ def test_the_embedded_local_cluster_listens_on_loopback_only():
         assert len(pids) == 3
         assert_loopback_only(pids)
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+
+
+def _user_files(tmp_path) -> Path:
+    """The user's own robot (the shipped arm with heavier links) and scenario, in a folder
+    of the user's."""
+    import yaml
+    from arm_model import config_file
+    user = tmp_path / "user"
+    user.mkdir(exist_ok=True)
+    robot = yaml.safe_load(config_file("robot.yaml").read_text())
+    robot["name"] = "my_arm"
+    for joint in robot["joints"]:
+        joint["link"]["mass"] *= 1.1
+    (user / "my_arm.yaml").write_text(yaml.safe_dump(robot))
+    (user / "my_step.yaml").write_text(yaml.safe_dump(
+        {"name": "my_step", "type": "step", "duration": 0.5, "initial_positions_deg": [0] * 6,
+         "target_deg": [20, -30, 40, 10, 30, -20]}))
+    return user
+
+
+@pytest.mark.hidden(lambda tmp_path: tmp_path / "user")
+def test_a_worker_that_cannot_see_the_users_files_gives_the_local_rows(tmp_path, cluster):
+    """Runs carry robots and trajectories by content: the worker opens no file of the
+    user's. --resume reruns exactly the runs whose files changed."""
+    from dask.distributed import Client
+    address, workers = cluster
+    user = _user_files(tmp_path)
+    spec = {"base": {"scenario": str(user / "my_step.yaml"), "robot": str(user / "my_arm.yaml"),
+                     "duration": 0.3},
+            "grid": {"law": ["ctc", "pdg"], "kv": [40.0, 60.0]}}
+    path = write_spec(tmp_path / "spec.yaml", spec)
+    with Client(address, timeout="30s") as client:
+        # the worker really cannot see the folder, nor does it run from the client's one
+        seen = client.run(os.path.exists, str(user / "my_arm.yaml"))
+        assert list(seen.values()) == [False]
+        assert list(client.run(os.getcwd).values()) == [str(tmp_path / "elsewhere")]
+        summary = sweeps.sweep(path, tmp_path / "remote", client=client, progress=False)
+        assert (summary.done, summary.failed) == (4, 0)
+        assert client.status == "running"  # the caller's client is left open
+        remote = rows_of(tmp_path / "remote")
+        sweeps.sweep(path, tmp_path / "local", workers=0, progress=False)
+        assert remote == rows_of(tmp_path / "local")
+        # the user edits the robot: every run's key changes, so --resume runs them all again
+        text = (user / "my_arm.yaml").read_text()
+        (user / "my_arm.yaml").write_text(text.replace("name: my_arm", "name: my_arm_v2"))
+        sweeps._description.cache_clear()
+        sweeps._robot.cache_clear()
+        sweeps._plan.cache_clear()
+        again = sweeps.sweep(path, tmp_path / "remote", client=client, resume=True,
+                             progress=False)
+        assert (again.done, again.skipped) == (4, 0)
+        rows = rows_of(tmp_path / "remote")
+        assert sorted(rows) == [0, 1, 2, 3]  # the stale rows are gone, each run once
+        assert all(rows[i] != remote[i] for i in rows)  # new keys
+        unchanged = sweeps.sweep(path, tmp_path / "remote", client=client, resume=True,
+                                 progress=False)
+        assert (unchanged.done, unchanged.skipped) == (0, 4)

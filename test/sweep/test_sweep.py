@@ -331,3 +331,13 @@ def test_ctrl_c_on_the_local_cluster_ends_every_worker_and_keeps_the_table(tmp_p
         child.kill()
     assert not alive
     assert 0 < len(rows_of(out)) < 40
+
+
+def test_a_spec_object_sweeps_as_its_file_does(tmp_path):
+    """sweep() takes a Spec as well as a path (the library call beside the CLI)."""
+    sweeps.sweep(write_spec(tmp_path / "s.yaml", SMALL), tmp_path / "from-file", workers=0,
+                 progress=False)
+    spec = sweeps.parse_spec(copy.deepcopy(SMALL), "in memory")
+    sweeps.sweep(spec, tmp_path / "from-object", workers=0, progress=False)
+    assert rows_of(tmp_path / "from-object") == rows_of(tmp_path / "from-file")
+    assert sweeps.load_spec(tmp_path / "from-object" / "spec.yaml").runs() == spec.runs()
