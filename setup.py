@@ -9,7 +9,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["arm_model*", "arm_planner*", "arm_control*", "arm_sim*",
-                                    "arm_loop*", "arm_ros*", "arm_motion*"]),
+                                    "arm_loop*", "arm_sweep*", "arm_ros*", "arm_motion*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

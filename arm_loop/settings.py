@@ -27,8 +27,15 @@ import numpy as np
 
 from arm_control.laws import sampling_problems
 from arm_control.parameters import SCHEMA as CONTROLLER_SCHEMA
+from arm_planner.parameters import SCHEMA as PLANNER_SCHEMA
+from arm_ros import contract
 from arm_ros.params import ParameterError, Param, Schema, by_name, defaults
 from arm_sim.parameters import SCHEMA as SIMULATOR_SCHEMA
+
+# the schemas of the nodes of the loop and of what it follows, by node name
+NODE_SCHEMAS: dict[str, Schema] = {contract.PLANNER: PLANNER_SCHEMA,
+                                   contract.CONTROLLER: CONTROLLER_SCHEMA,
+                                   contract.SIMULATOR: SIMULATOR_SCHEMA}
 
 # zoh: the command held over each period, as the nodes do; continuous: the law re-evaluated
 # at every integrator stage, the paper's continuous-time Simulink set-up (in process only)

@@ -112,7 +112,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from arm_motion import sweep
+    import arm_sweep as sweep
     if args.target[0] == "report" and len(args.target) == 2:
         for path in sweep.report(args.target[1]):
             print(path)
@@ -226,7 +226,7 @@ def parser() -> argparse.ArgumentParser:
     swp = sub.add_parser("sweep", help="many in-process runs from a spec, on Dask; or: sweep "
                                        "report DIR",
                          description="arm-motion sweep SPEC.yaml --out DIR runs every run of the "
-                                     "spec (see arm_motion/sweep.py); arm-motion sweep report DIR "
+                                     "spec (see arm_sweep/__init__.py); arm-motion sweep report DIR "
                                      "plots a sweep's table.")
     swp.add_argument("target", nargs="+", metavar="SPEC.yaml | report DIR")
     swp.add_argument("--out", metavar="DIR", help="output directory (results.parquet, spec.yaml)")

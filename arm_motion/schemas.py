@@ -7,14 +7,11 @@ from __future__ import annotations
 import sys
 import textwrap
 
-from arm_control.parameters import SCHEMA as CONTROLLER
-from arm_planner.parameters import SCHEMA as PLANNER
+from arm_loop.settings import NODE_SCHEMAS
 from arm_ros import contract
 from arm_ros.params import Schema, markdown_table, yaml_text
-from arm_sim.parameters import SCHEMA as SIMULATOR
 
-SCHEMAS: dict[str, Schema] = {contract.PLANNER: PLANNER, contract.CONTROLLER: CONTROLLER,
-                              contract.SIMULATOR: SIMULATOR}
+SCHEMAS: dict[str, Schema] = dict(NODE_SCHEMAS)
 
 
 def gains_yaml() -> str:

@@ -202,7 +202,8 @@ def bench_sweep(args) -> None:
     import yaml
     from dask.distributed import Client
 
-    from arm_motion import sweep as sweeps
+    import arm_sweep as sweeps
+    from arm_sweep.runs import _warm
     half = max(args.runs // 2, 1)
     spec = {"base": {"scenario": "pick_place", "spline": "clamped"}, "grid": {"law": list(LAWS)},
             "sample": {"method": "lhs", "n": half, "seed": 1,
@@ -213,8 +214,9 @@ def bench_sweep(args) -> None:
         path = Path(folder) / "spec.yaml"
         path.write_text(yaml.safe_dump(spec))
         runs = sweeps.load_spec(path).runs()
-        sweeps._warm()
-        sweeps._preflight(runs)  # plans once per process, outside either timing
+        _warm()
+        for run in runs:  # robots loaded and scenarios planned once, outside either timing
+            sweeps.build(run)
         repeat = min(args.repeat, 3)
         serial_s, (serial, loop_s) = fastest(
             repeat,
@@ -224,8 +226,7 @@ def bench_sweep(args) -> None:
                                           .to_pylist())))
         start = time.perf_counter()
         with sweeps.local_cluster(2) as cluster, Client(cluster) as client:
-            client.run(sweeps._warm)
-            client.run(sweeps._preflight, runs)
+            client.run(_warm)  # the workers open no file: the runs carry their content
             startup_s = time.perf_counter() - start
             # Dask's own cost per task: round trips of tasks that do nothing, 2 in flight
             count = 400
@@ -236,8 +237,7 @@ def bench_sweep(args) -> None:
             def on_cluster(attempt):
                 before, main_before = client.run(_cpu_seconds), _cpu_seconds()
                 summary = sweeps.sweep(path, Path(folder) / f"cluster{attempt}",
-                                       scheduler=cluster.scheduler_address, workers=2,
-                                       progress=False)
+                                       client=client, progress=False)
                 return summary, before, main_before
 
             def cpu_used(result):
@@ -301,7 +301,7 @@ def _plain_processes() -> tuple[float, float]:
 
 
 def _rows(out):
-    from arm_motion import sweep as sweeps
+    import arm_sweep as sweeps
     rows = sweeps.read_results(out).to_pylist()
     return [repr(sorted((k, v) for k, v in row.items() if k != "wall_s")) for row in rows]
 

@@ -11,7 +11,8 @@ import yaml
 
 from arm_loop import LoopSettings
 from arm_model import config_file
-from arm_motion import orchestrator, sweep
+from arm_motion import orchestrator
+from arm_sweep import runs as sweep
 from arm_planner.scenario import resolve as resolve_scenario
 
 NAMES = ("robot.yaml", "gains.yaml", "robot_friction.yaml", "scenarios/step.yaml")

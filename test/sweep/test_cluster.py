@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 from sweeptools import rows_of, wait_for_first_rows, write_spec
 
-from arm_motion import sweep as sweeps
+import arm_sweep as sweeps
+from arm_sweep import runs as sweep_runs
 
 BIN = Path(sys.executable).parent
 # 2 s runs with substeps: ~0.05 s each at 170,000 steps/s, so the sweep of 8 tasks outlasts the kill
@@ -196,9 +197,8 @@ def test_a_worker_that_cannot_see_the_users_files_gives_the_local_rows(tmp_path,
         # the user edits the robot: every run's key changes, so --resume runs them all again
         text = (user / "my_arm.yaml").read_text()
         (user / "my_arm.yaml").write_text(text.replace("name: my_arm", "name: my_arm_v2"))
-        sweeps._description.cache_clear()
-        sweeps._robot.cache_clear()
-        sweeps._plan.cache_clear()
+        for cached in (sweep_runs._description, sweep_runs._robot, sweep_runs._plan):
+            cached.cache_clear()  # this client read the file before: as a new session would
         again = sweeps.sweep(path, tmp_path / "remote", client=client, resume=True,
                              progress=False)
         assert (again.done, again.skipped) == (4, 0)

@@ -19,7 +19,7 @@ from sweeptools import rows_of, wait_for_first_rows, write_spec
 from arm_model import Robot, config_file
 from arm_model.description import read_yaml
 from arm_motion import cli
-from arm_motion import sweep as sweeps
+import arm_sweep as sweeps
 from arm_loop import LoopSettings, run_closed_loop
 from arm_planner.planner import make_plan
 from arm_planner.scenario import load_scenario, resolve

@@ -1,4 +1,4 @@
-"""``arm-motion sweep report DIR``: figures (PNG) and report.md from a sweep's table.
+"""``arm-motion sweep report DIR`` (``arm_sweep.report``): figures (PNG) and report.md from a sweep's table.
 
 - ``stability_map.png``, when kv and rate_hz vary: each run at (rate_hz, Kv), diverged or not,
   one panel per command delay, over the analytic bounds of the sampled PD loop
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_motion import sweep as sweeps
+import arm_sweep as sweeps
 
 _COLOURS = {"ctc": "tab:blue", "pdg": "tab:orange"}
 
@@ -62,11 +62,9 @@ def report(out: Path) -> list[Path]:
 
 def _stability_map(out: Path, spec, by_index) -> Path:
     import matplotlib.pyplot as plt
-    base = sweeps.resolve(dict(spec.base))
-    robot = sweeps._robot(base["robot"])
-    scenario, _ = sweeps._plan(base["scenario"], base["controller_robot"] or base["robot"],
-                               base["spline"], base["points_per_segment"])
-    q0 = np.asarray(scenario.initial_positions, dtype=float)
+    plant = sweeps.build(sweeps.resolve(dict(spec.base))).settings.plant
+    robot = plant.robot
+    q0 = np.asarray(plant.initial_positions, dtype=float)
     delays = sorted({run["command_delay"] for _, run in by_index.values()})
     figure, axes = plt.subplots(1, len(delays), figsize=(6.2 * len(delays), 6.4), squeeze=False)
     rates = np.array(sorted({run["rate_hz"] for _, run in by_index.values()}))
