@@ -104,10 +104,15 @@ class RunOptions:
 
 @dataclass
 class RunResult:
+    """out_dir: what the run wrote; metrics: metrics.json; tracking: the states and the
+    reference per step (``arm_motion.bag.Tracking``: from the bag over DDS, from the loop in
+    process); bag: the bag directory (DDS); plots: name -> PNG path."""
+
     out_dir: Path
     metrics: dict
     bag: Path | None = None
     plots: dict = field(default_factory=dict)
+    tracking: object = None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -484,7 +489,7 @@ def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResul
                  f"({prepared.value('spline')})")
         plots = plot_run(tracking, prepared.plant_robot, out, planned, title)
     (out / "report.md").write_text(run_report(metrics, plots, bag))
-    return RunResult(out, metrics, bag, plots)
+    return RunResult(out, metrics, bag, plots, tracking)
 
 
 def run_report(metrics: dict, plots: dict, bag: Path | None) -> str:

@@ -55,6 +55,13 @@ def ros_domain():
 
 
 @pytest.fixture
+def domain_env(monkeypatch, ros_domain):
+    """The test's fresh domain in the environment, for an orchestrator run in the test."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+@pytest.fixture
 def launch(tmp_path, ros_domain):
     """Start suite executables on the test's domain; every one is ended by PID afterwards.
 

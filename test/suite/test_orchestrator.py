@@ -24,12 +24,6 @@ def short_step(tmp_path):
     return str(path)
 
 
-@pytest.fixture
-def domain_env(monkeypatch, ros_domain):
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-
 def _run(tmp_path, scenario, name, **kwargs):
     return orchestrator.run(orchestrator.RunOptions(scenario=scenario, out=str(tmp_path / name),
                                                     progress=False, plots=False, **kwargs))
