@@ -47,6 +47,22 @@ _FILES = {"robot_description_file", "scenario_file"}
 _FOLLOWERS = {p.name for p in CONTROLLER_SCHEMA if p.follows.startswith("arm_simulator.")}
 
 
+def follow(parameters: dict) -> list[tuple[str, str]]:
+    """Give every follower (``Param.follows``) its leader's value in ``parameters``
+    ({node name: {parameter: value}}), in place: one setting has one value across the nodes
+    of a run. Returns the (node, parameter) of the followers whose value changed."""
+    changed = []
+    for node, schema in NODE_SCHEMAS.items():
+        for param in schema:
+            if param.follows and node in parameters:
+                leader, name = param.follows.split(".")
+                value = parameters[leader][name]
+                if parameters[node].get(param.name) != value:
+                    changed.append((node, param.name))
+                parameters[node][param.name] = value
+    return changed
+
+
 class SettingsError(ValueError):
     """Settings that cannot run: the message names the setting (``plant.x``/``controller.x``)
     and what was expected."""

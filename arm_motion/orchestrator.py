@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from arm_loop.settings import HOLDS, LoopSettings, SettingsError
+from arm_loop.settings import HOLDS, LoopSettings, SettingsError, follow
 from arm_model import Robot
 from arm_model.description import read_yaml
 from arm_model.paths import ConfigFileNotFound, resolve_config_path
@@ -196,19 +196,18 @@ def run_parameters(options: RunOptions, given: dict, source: str) -> tuple[dict,
     if options.robot is not None and options.controller_robot is None and \
             not controller["robot_description_file"]:
         controller["robot_description_file"] = options.robot
-    for node, schema in SCHEMAS.items():
-        for param in schema:
-            if not param.follows:
-                continue
-            leader, name = param.follows.split(".")
-            value = parameters[leader][name]
-            in_file = given.get(node, {}).get(param.name)
-            if in_file is not None and in_file != given.get(leader, {}).get(name, in_file) \
-                    and in_file != value:
-                notes.append(f"{node}.{param.name} = {in_file!r} of {source} follows "
-                             f"{param.follows} = {value!r} in a run")
-            parameters[node][param.name] = value
+    for node, name in follow(parameters):
+        leader = by_name(SCHEMAS[node])[name].follows
+        in_file = given.get(node, {}).get(name)
+        if in_file is not None and in_file != _value_in(given, leader, in_file):
+            notes.append(f"{node}.{name} = {in_file!r} of {source} follows {leader} = "
+                         f"{parameters[node][name]!r} in a run")
     return parameters, notes
+
+
+def _value_in(sections: dict, key: str, default):
+    node, name = key.split(".")
+    return sections.get(node, {}).get(name, default)
 
 
 def prepare(options: RunOptions) -> Prepared:

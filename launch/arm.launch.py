@@ -7,7 +7,8 @@ Launch arguments:
   scenario    a name (pick_place, step: config/scenarios/<name>.yaml) or a YAML file path
               (absolute, or relative to the package's config/ folder) -> arm_planner's and
               arm_simulator's scenario_file (the simulator starts the arm where it starts)
-  mode        lockstep | realtime     -> arm_simulator's mode
+  mode        lockstep | realtime     -> arm_simulator's mode (and arm_controller's loop_mode,
+              which follows it: one setting, one value)
   duration    sim time s to run; '' (default) = the scenario's planned duration; 0 = forever
   dds_interfaces  loopback | all | a comma list of this machine's IPv4 addresses -> every
               node's ARM_MOTION_DDS_INTERFACES (default "": the environment's value, else
@@ -48,17 +49,18 @@ def _nodes(context):
     duration = planned_duration(scenario, params_file) if given == "" else float(given)
     env = interfaces_env(LaunchConfiguration("dds_interfaces").perform(context))
     # A parameter dictionary after the file overrides the file's value for that node.
+    overrides = follow_through(params_file, {
+        "arm_planner": {"scenario_file": scenario},
+        "arm_controller": {"control_law": controller, "wait_for_trajectory": True},
+        "arm_simulator": {"mode": mode, "scenario_file": scenario, "duration": duration}})
     simulator = Node(package=PACKAGE, executable="simulator", name="arm_simulator",
-                     output="screen",
-                     parameters=[params_file, {"mode": mode, "scenario_file": scenario,
-                                               "duration": duration}],
+                     output="screen", parameters=[params_file, overrides["arm_simulator"]],
                      additional_env=env)
     actions = [
         Node(package=PACKAGE, executable="planner", name="arm_planner", output="screen",
-             parameters=[params_file, {"scenario_file": scenario}], additional_env=env),
+             parameters=[params_file, overrides["arm_planner"]], additional_env=env),
         Node(package=PACKAGE, executable="controller", name="arm_controller", output="screen",
-             parameters=[params_file, {"control_law": controller, "wait_for_trajectory": True}],
-             additional_env=env),
+             parameters=[params_file, overrides["arm_controller"]], additional_env=env),
         simulator,
     ]
     if duration > 0.0:  # the run ends with the simulator: end the planner and controller too
@@ -66,6 +68,22 @@ def _nodes(context):
             target_action=simulator,
             on_exit=[EmitEvent(event=Shutdown(reason="arm_simulator ended the run"))])))
     return actions
+
+
+def follow_through(params_file: str, overrides: dict) -> dict:
+    """The launch's overrides of each node's parameters, plus those that one setting's one
+    value across the nodes asks for (``arm_loop.settings.follow``: mode:=realtime is the
+    controller's loop_mode too, the simulator's rate its rate_hz)."""
+    import yaml
+
+    from arm_loop.settings import follow
+    with open(params_file) as handle:
+        document = yaml.safe_load(handle)
+    merged = {node: {**document[node]["ros__parameters"], **values}
+              for node, values in overrides.items()}
+    for node, name in follow(merged):
+        overrides[node][name] = merged[node][name]
+    return overrides
 
 
 def interfaces_env(value: str) -> dict | None:

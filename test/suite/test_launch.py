@@ -177,12 +177,33 @@ def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
 def test_arguments_reach_the_node_parameters(monkeypatch):
     _, nodes = _launch(monkeypatch, {"controller": "pdg", "scenario": "step",
                                      "mode": "realtime"})
+    # the controller's loop_mode follows the simulator's mode (issue: it stayed at lockstep,
+    # so the sampled-stability check used the lockstep bound in a realtime run)
     assert nodes["controller"]["parameters"][1] == {"control_law": "pdg",
-                                                    "wait_for_trajectory": True}
+                                                    "wait_for_trajectory": True,
+                                                    "loop_mode": "realtime"}
     assert nodes["planner"]["parameters"][1] == {"scenario_file": "scenarios/step.yaml"}
     assert nodes["simulator"]["parameters"][1] == {"mode": "realtime",
                                                    "scenario_file": "scenarios/step.yaml",
                                                    "duration": 2.0}
+
+
+def test_every_follower_takes_its_leaders_value_in_the_launch(monkeypatch):
+    """Param.follows, as the orchestrator applies it: whatever the arguments, each node the
+    launch starts gets the leader's value of every parameter that follows another."""
+    from arm_motion.schemas import SCHEMAS
+    gains = yaml.safe_load((ROOT / "config" / "gains.yaml").read_text())
+    for mode in ("lockstep", "realtime"):
+        _, nodes = _launch(monkeypatch, {"mode": mode, "scenario": "step"})
+        given = {node["name"]: {**gains[node["name"]]["ros__parameters"],
+                                **node["parameters"][1]}
+                 for key, node in nodes.items() if key != "handlers"}
+        followers = [(node, p) for node, schema in SCHEMAS.items() if node in given
+                     for p in schema if p.follows]
+        assert followers
+        for node, param in followers:
+            leader, name = param.follows.split(".")
+            assert given[node][param.name] == given[leader][name], (mode, node, param.name)
 
 
 def test_a_scenario_path_is_kept(monkeypatch, tmp_path):
