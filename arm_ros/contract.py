@@ -70,7 +70,8 @@ JOINT_STATES = Topic(
     "/joint_states", "sensor_msgs/msg/JointState", STREAM, SIMULATOR,
     (CONTROLLER, PLANNER, RECORDER),
     "position rad, velocity rad/s, effort = torque applied over the period that just ended, "
-    "N m; stamped with sim time")
+    "N m; stamped with sim time. The planner subscribes only while a replan waits for the "
+    "state it plans from")
 CLOCK_TOPIC = Topic(
     "/clock", "rosgraph_msgs/msg/Clock", CLOCK, SIMULATOR, (RECORDER,),
     "sim time of the latest state (published only while someone reads it)")

@@ -15,7 +15,7 @@ Launch arguments:
               loopback: no other host can reach the nodes; see README, Security)
 Anything not given keeps the value of config/gains.yaml. The controller waits for the
 planned trajectory before it acts. The launch ends when the simulator does (its duration
-reached, or it failed), unless duration:=0.
+reached, a signal, or a failure, which makes ros2 launch exit non-zero), with duration:=0 too.
 """
 import os
 
@@ -63,11 +63,20 @@ def _nodes(context):
              parameters=[params_file, overrides["arm_controller"]], additional_env=env),
         simulator,
     ]
-    if duration > 0.0:  # the run ends with the simulator: end the planner and controller too
-        actions.append(RegisterEventHandler(OnProcessExit(
-            target_action=simulator,
-            on_exit=[EmitEvent(event=Shutdown(reason="arm_simulator ended the run"))])))
+    # the run ends with the simulator, whatever ended it (its duration, a failure, a signal):
+    # the planner and controller would otherwise go on with no plant (duration 0 included)
+    actions.append(RegisterEventHandler(OnProcessExit(target_action=simulator,
+                                                      on_exit=simulator_ended)))
     return actions
+
+
+def simulator_ended(event, _context):
+    """The simulator's exit ends the launch; a failed one (exit code not 0) makes the launch
+    exit non-zero too: launch sets its return code when an event handler raises."""
+    if event.returncode not in (0, None):
+        raise RuntimeError(f"arm_simulator exited with code {event.returncode}: the run failed "
+                           f"(its log above says why)")
+    return [EmitEvent(event=Shutdown(reason="arm_simulator ended the run"))]
 
 
 def follow_through(params_file: str, overrides: dict) -> dict:

@@ -221,15 +221,23 @@ def test_a_bad_choice_is_refused(monkeypatch):
         _launch(monkeypatch, {"controller": "pid"})
 
 
-def test_the_launch_ends_with_the_simulator_unless_duration_is_zero(monkeypatch):
+def test_the_launch_ends_with_the_simulator_whatever_its_duration(monkeypatch):
     _, nodes = _launch(monkeypatch, {"scenario": "step"})
     [handler] = nodes["handlers"]
     # OnProcessExit of the simulator's own action, emitting a Shutdown of the whole launch
     assert handler.target_action.executable == "simulator"
-    [emit] = handler.on_exit
+    [emit] = handler.on_exit(types.SimpleNamespace(returncode=0), None)
     assert type(emit.event).__name__ == "Shutdown" and "arm_simulator" in emit.event.reason
+    # a failed simulator fails the launch: launch sets a non-zero return code when an event
+    # handler raises (it ended with 0, the planner and controller left running)
+    with pytest.raises(RuntimeError, match="arm_simulator exited with code 1"):
+        handler.on_exit(types.SimpleNamespace(returncode=1), None)
+    # duration 0 (forever) too: a simulator that dies must not leave the planner and the
+    # controller running (it did: the handler was registered only for a positive duration)
     _, forever = _launch(monkeypatch, {"scenario": "step", "duration": "0"})
-    assert forever["handlers"] == [] and forever["simulator"]["parameters"][1]["duration"] == 0.0
+    [handler] = forever["handlers"]
+    assert handler.target_action.executable == "simulator"
+    assert forever["simulator"]["parameters"][1]["duration"] == 0.0
     _, longer = _launch(monkeypatch, {"scenario": "step", "duration": "7.5"})
     assert longer["simulator"]["parameters"][1]["duration"] == 7.5 and longer["handlers"]
 
