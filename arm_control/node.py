@@ -229,8 +229,8 @@ class ControllerNode(SuiteNode):
             self.log.warning(f"{contract.TRAJECTORY.name}: {warning}")
         when = "the next state's sim time" if self.core.starts_on_next_update else \
             f"sim time {self.core.start:.6f} s"
-        self.log.info(f"trajectory accepted: {len(trajectory.times)} points over "
-                      f"{trajectory.duration:g} s from {when}")
+        points = messages.counted(len(trajectory.times), "point")
+        self.log.info(f"trajectory accepted: {points} over {trajectory.duration:g} s from {when}")
 
     def run(self) -> int:
         gc.collect()

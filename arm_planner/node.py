@@ -102,7 +102,8 @@ class PlannerNode(SuiteNode):
             if result.time_scale > 1.0 else ""
         self.log.info(
             f"published scenario '{self.scenario.name}' ({self.scenario.kind}): "
-            f"{len(result.trajectory.times)} points, {self.values['spline']} spline, "
+            f"{messages.counted(len(result.trajectory.times), 'point')}, "
+            f"{self.values['spline']} spline, "
             f"{result.trajectory.duration:.6g} s, stamp {delay:.6g} s{scaled}")
         return True
 
@@ -147,7 +148,8 @@ class PlannerNode(SuiteNode):
                 f"the arm moves at up to {speed.max():.3g} rad/s: the replan starts at rest "
                 f"from the measured position, so the reference steps in velocity")
         scaled = f", slowed {factor:.4g}x to fit the limits" if factor > 1.0 else ""
-        self.log.info(f"replanned {len(path)} poses: {len(trajectory.times)} points, "
+        self.log.info(f"replanned {messages.counted(len(path), 'pose')}: "
+                      f"{messages.counted(len(trajectory.times), 'point')}, "
                       f"{trajectory.duration:.6g} s, stamp {stamp:.9g} s{scaled}")
 
     def _on_state_timeout(self):

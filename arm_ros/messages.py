@@ -17,6 +17,11 @@ FRAME = "base_link"
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
+def counted(count: int, noun: str) -> str:
+    """'1 point', '3 points': a count of a noun in a log line."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 class MessageError(ValueError):
     """A message is malformed; the text names the field and what was expected."""
 

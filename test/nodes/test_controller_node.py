@@ -154,6 +154,7 @@ def test_trajectories_are_validated(launch, probe):
     assert "rejected (on_start_error = reject)" in log_text(controller)
     trajectories.publish(probe.trajectory([0.0], [near]))
     assert probe.spin_until(lambda: "trajectory accepted" in log_text(controller), 10.0)
+    assert "trajectory accepted: 1 point over 0 s" in log_text(controller)  # not "1 points"
     tau = answers.answer(zero, zero)
     assert np.isfinite(tau).all() and np.abs(tau).max() > 0.0
     controller.signal(signal.SIGINT)
