@@ -9,12 +9,15 @@ The initial state is published as soon as the node is up, and again every 0.2 s 
 simulator waits (once, in its log, it says for whom and how long): for a controller (a
 reader of /joint_states that publishes commands) and the nodes of ``wait_for_readers``, at
 most ``startup_timeout`` s. lockstep: publish state k, wait for the command that answers it
-(the first valid command after the publish; ``command_timeout`` s), then step;
-realtime: step on the wall clock at rate_hz with the newest command, warn (throttled) while
-the loop falls behind, and log a summary at the end. Without an answer in time the policy
-of ``arm_sim.loop`` applies ``on_command_timeout``. The node exits 0 once sim time reaches
-``duration`` (0 = forever), 1 on a divergence (``on_divergence: exit``) or a timeout with
-``stop_on_command_timeout``.
+(the first valid command after the publish; ``command_timeout`` s), then step; with no
+controller ever matched, step on the wall clock at rate_hz instead; realtime: step on the
+wall clock at rate_hz with the newest command, warn (throttled) while the loop falls behind,
+and log a summary at the end. When, how long and with which command each period steps, and
+what is said about it, is the policy of ``arm_sim.loop`` (``LockstepPacer``,
+``RealtimePacer``; without an answer in time ``SteppingPolicy`` applies
+``on_command_timeout``): this node only spins, steps, publishes and logs what they say. The
+node exits 0 once sim time reaches ``duration`` (0 = forever), 1 on a divergence
+(``on_divergence: exit``) or a timeout with ``stop_on_command_timeout``.
 """
 from __future__ import annotations
 
@@ -36,7 +39,7 @@ from arm_ros import contract, messages
 from arm_ros.node import (EXIT_FAILURE, POLL, ReasonLog, StartupError, SuiteNode, entry_point,
                           load_robot)
 from arm_sim.disturbance import Disturbance, FlangeWrench, InputError
-from arm_sim.loop import RunStats, SteppingPolicy
+from arm_sim.loop import LockstepPacer, RealtimePacer, RunStats, SteppingPolicy
 from arm_sim.parameters import SCHEMA
 from arm_sim.plant import Plant
 
@@ -90,13 +93,15 @@ class Simulator(SuiteNode):
     def _topics(self, robot) -> None:
         n = robot.n
         self.names = list(robot.joint_names)
-        self.received = np.zeros(n)
-        self.fresh = False        # a valid command arrived since the last state was published
-        self.received_at = None   # perf_counter() of the newest valid command
-        self.ever_commanded = False
-        self.answered = True
-        self.published_at = 0.0
+        self.received = np.zeros(n)  # the newest valid command, N m
         self.stats = RunStats(self.mode, self.plant.rate_hz)
+        v = self.values
+        if self.mode == "lockstep":
+            self.pacer = LockstepPacer(self.stats, v["startup_timeout"], v["command_timeout"],
+                                       v["on_command_timeout"], v["stop_on_command_timeout"])
+        else:
+            self.pacer = RealtimePacer(self.stats, v["command_timeout"],
+                                       v["on_command_timeout"], v["stop_on_command_timeout"])
         self.diverged = None
         self.saturation_log = ReasonLog(self.log, level="warning")
         self.js_pub = self.publisher(contract.JOINT_STATES, JointState)
@@ -136,13 +141,7 @@ class Simulator(SuiteNode):
                          f"got {float(values[i])!r}")
             return
         self.received[:] = data
-        self.received_at = time.perf_counter()
-        self.fresh = True
-        self.ever_commanded = True
-        if not self.answered:  # the first command after a publish is its answer
-            self.answered = True
-            if self.stats.latencies is not None:
-                self.stats.latencies.add(self.received_at - self.published_at)
+        self.pacer.command(time.perf_counter())
 
     def _reject(self, reason: str):
         self.stats.rejected += 1
@@ -156,9 +155,7 @@ class Simulator(SuiteNode):
         self.state_msg.position = self.plant.q.tolist()
         self.state_msg.velocity = self.plant.qd.tolist()
         self.state_msg.effort = tau_applied.tolist()
-        self.fresh = False
-        self.answered = False
-        self.published_at = time.perf_counter()
+        self.pacer.published(time.perf_counter())
         self.js_pub.publish(self.state_msg)
         if self.clock_pub.get_subscription_count():  # unread, it would reach no one
             self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = sec, nanosec
@@ -166,25 +163,29 @@ class Simulator(SuiteNode):
         if self.tf is not None and self.tf[0].get_subscription_count():
             self.tf[0].publish(self.tf[1](self.plant.q, stamp))
 
+    def _controller_matched(self) -> bool:
+        """A controller is there: someone reads the states and publishes commands."""
+        return (self.js_pub.get_subscription_count() > 0
+                and self.cmd_sub.get_publisher_count() > 0)
+
     def _missing(self) -> list[str]:
-        """Who the start still waits for: a controller (someone reads the states and
-        publishes commands) and the nodes of wait_for_readers; [] once all are there."""
-        missing = [] if (self.js_pub.get_subscription_count() > 0
-                         and self.cmd_sub.get_publisher_count() > 0) else ["a controller"]
+        """Who the start still waits for: a controller and the nodes of wait_for_readers;
+        [] once all are there."""
+        missing = [] if self._controller_matched() else ["a controller"]
         return missing + self.unmatched_readers(self.js_pub.topic_name,
                                                 self.values["wait_for_readers"])
 
-    def _spin_until(self, done, deadline: float) -> bool:
-        """Spin (re-publishing the unanswered state every REPUBLISH s) until ``done()`` or
-        the perf_counter ``deadline``; False on a timeout or a stop."""
-        republish = time.perf_counter() + REPUBLISH
+    def _spin_until(self, done, deadline: float, republish: bool = True) -> bool:
+        """Spin (re-publishing the unanswered state every REPUBLISH s, unless told not to)
+        until ``done()`` or the perf_counter ``deadline``; False on a timeout or a stop."""
+        again = time.perf_counter() + REPUBLISH if republish else math.inf
         while not done():
             now = time.perf_counter()
             if now >= deadline or self.stop:
                 return False
             self.spin(min(deadline - now, POLL))
-            if time.perf_counter() >= republish and not done():
-                republish = time.perf_counter() + REPUBLISH
+            if time.perf_counter() >= again and not done():
+                again = time.perf_counter() + REPUBLISH
                 self.js_pub.publish(self.state_msg)
         return True
 
@@ -194,6 +195,8 @@ class Simulator(SuiteNode):
         timeout = self.values["startup_timeout"]
         deadline = time.perf_counter() + timeout
         self._publish_state(np.zeros(len(self.names)))
+        if self.mode == "lockstep":
+            self.pacer.start(time.perf_counter())
         missing = self._missing()
         if missing:
             topic = self.js_pub.topic_name
@@ -227,7 +230,7 @@ class Simulator(SuiteNode):
             return 0
         self.wall_start = time.perf_counter()  # the loop's own time, without discovery
         try:
-            code = (self._lockstep if self.mode == "lockstep" else self._realtime)(matched)
+            code = self._loop(matched)
         finally:
             self._write_stats()
         return code
@@ -250,8 +253,6 @@ class Simulator(SuiteNode):
         """One period through the stepping policy; the applied torque, None after a
         divergence (logged). Saturation is said at most once a second."""
         outcome = self.policy.step(answer)
-        if outcome.resumed and self.mode == "lockstep":
-            self.log.info(f"commands resumed at t = {self.plant.t:.6f} s")
         if outcome.saturated:
             self._report_saturation()
         if outcome.divergence is not None:
@@ -270,92 +271,66 @@ class Simulator(SuiteNode):
                             f"{limits[i]:g} N m (commanded {command[i]:.6g} N m); "
                             f"{self.stats.saturated} saturated periods so far", key="saturated")
 
-    def _lockstep(self, matched: bool) -> int:
-        tau = np.zeros(len(self.names))
-        # the answer to state 0 may take a controller's start (its trajectory, its compile);
-        # without a controller there is nobody to wait for
-        timeout = self.values["startup_timeout"] if matched else 0.0
-        first = True
-        while not self.stop:
-            if not first:
-                self._publish_state(tau)
-                timeout = self.values["command_timeout"]
-            first = False
-            if self._finished():
-                return 0
-            answered = self._spin_until(lambda: self.fresh, time.perf_counter() + timeout)
-            if self.stop:
-                break
-            if not answered:
-                if not self.policy.timed_out:  # once per episode, not once per step
-                    self.log.warning(f"no command within {timeout:g} s at t = "
-                                     f"{self.plant.t:.6f} s; on_command_timeout = "
-                                     f"{self.policy.on_timeout}")
-                if self.values["stop_on_command_timeout"]:
-                    self.log.error("stopping: stop_on_command_timeout is set")
-                    return EXIT_FAILURE
-            tau = self._step(self.received.copy() if answered else None)
-            if tau is None:
-                return self._diverged()
-        return 0
+    def _say(self, events) -> None:
+        for level, text in events:  # rclpy ties a severity to each line that logs
+            if level == "error":
+                self.log.error(text)
+            elif level == "warning":
+                self.log.warning(text)
+            else:
+                self.log.info(text)
 
-    def _realtime(self, matched: bool) -> int:
-        period = self.plant.dt
-        tau = np.zeros(len(self.names))
-        stale_logged = False
-        timeout = self.values["command_timeout"]
-        # the wall clock starts once the controller has answered state 0: a controller still
-        # loading must not find the arm already fallen
+    def _loop(self, matched: bool) -> int:
+        """The run after the start: the pacer's periods, then in realtime the summary; the
+        exit code."""
+        if self.mode == "realtime" and not self._start_clock(matched):
+            return 0
+        code = self._periods()
+        if self.mode == "realtime":
+            end = self.loop_end or time.perf_counter()
+            self.log.info(self.stats.summary(self.plant.k, end - self.wall_start,
+                                             self._controller_matched()))
+        return self._diverged() if self.diverged is not None else code
+
+    def _start_clock(self, matched: bool) -> bool:
+        """realtime: the wall clock starts once the controller has answered state 0 (a
+        controller still loading must not find the arm already fallen); False on a stop."""
         startup = self.values["startup_timeout"]
-        if not self._spin_until(lambda: self.fresh, time.perf_counter() + (startup if matched
-                                                                            else 0.0)):
+        if not self._spin_until(lambda: self.pacer.answered,
+                                time.perf_counter() + (startup if matched else 0.0)):
             if self.stop:
-                return 0
+                return False
             if matched:
                 self.log.warning(f"no answer to the first state within startup_timeout = "
                                  f"{startup:g} s; starting the clock anyway")
-        tick = self.stats.start_clock(time.perf_counter())
+        self.pacer.start(time.perf_counter())
+        return True
+
+    def _periods(self) -> int:
+        """Publish, wait as the pacer says, step with the command it says; 0 at the duration
+        or on a stop, EXIT_FAILURE when the pacer stops the run or the plant diverges."""
+        pacer = self.pacer
+        republish = self.mode == "lockstep"  # an unanswered lockstep state is sent again
+        tau = np.zeros(len(self.names))
         first = True
         while not self.stop:
             if not first:
                 self._publish_state(tau)
             first = False
             if self._finished():
-                self._summary()
                 return 0
-            tick += period
-            while not self.stop:
-                now = time.perf_counter()
-                if now >= tick:
-                    break
-                self.spin(min(tick - now, POLL))
-            now = time.perf_counter()
-            tick, behind = self.stats.period(now, tick, self.answered)
-            if behind:
-                self.log.warning(behind)
-            fresh = self.ever_commanded and now - self.received_at <= timeout
-            if fresh and stale_logged:
-                self.log.info(f"fresh commands again at t = {self.plant.t:.6f} s")
-                stale_logged = False
-            elif not fresh and self.ever_commanded and not stale_logged:
-                self.log.warning(f"newest command older than command_timeout = {timeout:g} s at "
-                                 f"t = {self.plant.t:.6f} s; on_command_timeout = "
-                                 f"{self.policy.on_timeout}")
-                stale_logged = True
-                if self.values["stop_on_command_timeout"]:
-                    self.log.error("stopping: stop_on_command_timeout is set")
-                    self._summary()
-                    return EXIT_FAILURE
-            tau = self._step(self.received.copy() if fresh else None)
+            self._say(pacer.prepare(time.perf_counter(), self.plant.t, self._controller_matched))
+            self._spin_until(lambda: pacer.ready, pacer.due, republish)
+            if self.stop:
+                break
+            period = pacer.period(time.perf_counter(), self.plant.t)
+            self._say(period.events)
+            if period.stop:
+                return EXIT_FAILURE
+            tau = self._step(self.received.copy() if period.command else None)
             if tau is None:
-                self._summary()
-                return self._diverged()
-        self._summary()
+                return EXIT_FAILURE
         return 0
-
-    def _summary(self) -> None:
-        end = self.loop_end or time.perf_counter()
-        self.log.info(self.stats.summary(self.plant.k, end - self.wall_start, self.policy.timeouts))
 
     def _diverged(self) -> int:
         if self.values["on_divergence"] == "exit":
@@ -368,8 +343,8 @@ class Simulator(SuiteNode):
         path = self.values["stats_file"]
         if path:
             end = self.loop_end if self.loop_end is not None else time.perf_counter()
-            stats = self.stats.as_dict(self.plant.k, self.policy.timeouts,
-                                       loop_wall_s=end - self.wall_start, drain_s=self.drain_s,
+            stats = self.stats.as_dict(self.plant.k, loop_wall_s=end - self.wall_start,
+                                       drain_s=self.drain_s,
                                        drained=self.drained, diverged=self.diverged)
             with open(path, "w") as handle:
                 json.dump(stats, handle, indent=1)
