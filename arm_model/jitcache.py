@@ -47,3 +47,26 @@ def track(namespace: dict, *dependencies) -> bool:
     except OSError:
         pass  # a read-only cache: numba then compiles in memory anyway
     return True
+
+
+def uncached(functions) -> list:
+    """Those of ``functions`` (njit dispatchers) whose first call in this process will compile
+    them: numba's on-disk cache holds nothing for their current source (a fresh install, a
+    changed file, or caches emptied by ``track``), or they are not cached at all.
+
+    Cheap: it reads each function's small index file and compiles or loads nothing. It does not
+    tell signatures apart: a function cached for other argument types counts as cached."""
+    out = []
+    for function in functions:
+        cache = getattr(function, "_cache", None)
+        index = getattr(cache, "_cache_file", None)
+        if index is None:  # not cache=True (or numba's layout changed): nothing to look at
+            out.append(function)
+            continue
+        try:
+            cached = bool(index._load_index())
+        except Exception:  # an unreadable index is rewritten by the compile it leads to
+            cached = False
+        if not cached:
+            out.append(function)
+    return out
