@@ -20,6 +20,8 @@ $(STAMP): setup.py package.xml requirements-ros.txt
 	$(PY) -m pip install --quiet -e '.[test]'
 	@if [ -z "$$ROS_DISTRO" ]; then $(PY) -m pip install --quiet -r requirements-ros.txt; \
 	else echo "ROS_DISTRO=$$ROS_DISTRO: using the system rclpy"; fi
+	@# numba compiles the nodes' kernels once here (~40 s), not in four processes at a first run
+	$(PY) -m arm_sim.warmup
 	@touch $@
 
 # The paper's comparison over DDS in lockstep: tables on stdout, report and plots in runs/compare/

@@ -30,6 +30,7 @@ from arm_control.controller import Controller
 from arm_control.laws import sampled_pd_bounds, unstable_joints
 from arm_control.parameters import SCHEMA
 from arm_control.reference import JointTrajectory, TrajectoryError
+from arm_model.warmup import LAWS, announce
 from arm_ros import contract, messages
 from arm_ros.node import ReasonLog, StartupError, SuiteNode, entry_point, load_robot
 from arm_ros.params import ParameterError
@@ -71,14 +72,19 @@ class ControllerNode(SuiteNode):
         self.out_order = np.array([robot.joint_names.index(x) for x in self.joints],
                                   dtype=np.intp)
         self.log.info(f"{v['control_law']} on {robot.name} ({robot.source}), joints {self.joints}")
-        for text in self._sampling_problems(v["control_law"], v["kp"], v["kv"]):
+        # both laws, since control_law may change at run time: B(q) for the sampled bound, and
+        # the inverse dynamics of CTC and of PD+G's G(q), before the topics exist, not inside
+        # the first answer
+        with announce(self.log.info, LAWS, "CTC's and PD+G's inverse dynamics and B(q)"):
+            problems = self._sampling_problems(v["control_law"], v["kp"], v["kv"])
+            zero = np.zeros(robot.n)
+            robot.inverse_dynamics(zero, zero, zero, np.zeros(6))
+            robot.gravity(zero)
+            robot.inertia(zero)  # CTC's check does without B: a change to PD+G needs it
+        for text in problems:
             if v["on_sampling_bound"] == "refuse":
                 raise StartupError(text)
             self.log.warning(text)
-        # load the compiled dynamics before the topics exist, not inside the first answer
-        zero = np.zeros(robot.n)
-        robot.inverse_dynamics(zero, zero, zero, np.zeros(6))
-        robot.gravity(zero)
         self._topics(robot.n)
 
     def _topics(self, n: int) -> None:

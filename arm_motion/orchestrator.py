@@ -319,6 +319,7 @@ def _supervise(simulator: NodeProcess, started: dict, duration: float, progress:
     """Wait for the simulator to reach its duration, watching every node; a progress bar in
     sim time, read from the simulator's /clock."""
     if progress:
+        from arm_model.warmup import COMPILING
         from arm_ros.clock import ClockWatcher
     clock = ClockWatcher(domain) if progress else None
     bar = None
@@ -334,6 +335,10 @@ def _supervise(simulator: NodeProcess, started: dict, duration: float, progress:
                 now = clock.spin(0.1)
                 if bar is not None and now is not None:
                     bar.update(min(now, duration) - bar.n)
+            if bar is not None and not bar.n:  # why sim time stands still at a first start
+                desc = COMPILING if COMPILING in simulator.log_tail(1) else "sim time"
+                if bar.desc != desc:
+                    bar.set_description_str(desc)
             if code is not None:
                 if code != 0:
                     _shutdown(started)

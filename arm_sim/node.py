@@ -5,8 +5,9 @@ the first state; stamped with sim time), /clock while someone reads it, and the 
 /robot_description; applies /effort_controller/commands (topics and QoS:
 ``arm_ros.contract``; parameters: ``arm_sim.parameters``, all read-only).
 
-The initial state is published as soon as the node is up, and again every 0.2 s while the
-simulator waits (once, in its log, it says for whom and how long): for a controller (a
+The initial state is published as soon as the node is up (before the plant's step is
+compiled: a first start after an install says so and takes tens of seconds), and again every
+0.2 s while the simulator waits (once, in its log, it says for whom and how long): for a controller (a
 reader of /joint_states that publishes commands) and the nodes of ``wait_for_readers``, at
 most ``startup_timeout`` s. lockstep: publish state k, wait for the command that answers it
 (the first valid command after the publish; ``command_timeout`` s), then step; with no
@@ -34,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from arm_model.paths import ConfigFileNotFound
+from arm_model.warmup import KINEMATICS, announce
 from arm_model.urdf import joint_transforms, robot_urdf
 from arm_ros import contract, messages
 from arm_ros.node import (EXIT_FAILURE, POLL, ReasonLog, StartupError, SuiteNode, entry_point,
@@ -42,6 +44,7 @@ from arm_sim.disturbance import Disturbance, FlangeWrench, InputError
 from arm_sim.loop import LockstepPacer, RealtimePacer, RunStats, SteppingPolicy
 from arm_sim.parameters import SCHEMA
 from arm_sim.plant import Plant
+from arm_sim.warmup import PLANT, compile_plant
 
 REPUBLISH = 0.2  # s: an unanswered state is published again this often
 
@@ -64,8 +67,11 @@ class Simulator(SuiteNode):
         robot = load_robot(v["robot_description_file"])
         self.joint_values(v, robot.n)
         n = robot.n
-        q0 = v["initial_positions"] or (_scenario_start(v["scenario_file"], robot)
-                                        if v["scenario_file"] else [0.0] * n)
+        q0 = v["initial_positions"]
+        if not q0 and v["scenario_file"]:
+            with announce(self.log.info, KINEMATICS, "the kinematics of the scenario's start"):
+                q0 = _scenario_start(v["scenario_file"], robot)
+        q0 = q0 or [0.0] * n
         try:
             disturbance = Disturbance(kind=v["disturbance_type"],
                                       magnitude=v["disturbance_magnitude"],
@@ -87,8 +93,6 @@ class Simulator(SuiteNode):
                       f"{v['rate_hz']:g} Hz, {v['integrator']} x{v['substeps']}, duration "
                       f"{self.duration:g} s, from q = {np.round(self.plant.q, 6).tolist()} rad")
         self._topics(robot)
-        # load the compiled dynamics now, not inside the first step
-        robot.forward_dynamics(self.plant.q, self.plant.qd, np.zeros(n), np.zeros(6))
 
     def _topics(self, robot) -> None:
         n = robot.n
@@ -193,8 +197,12 @@ class Simulator(SuiteNode):
         """Publish the initial state at once and keep it visible while waiting for the
         controller and the named readers (at most startup_timeout s). True when they came."""
         timeout = self.values["startup_timeout"]
-        deadline = time.perf_counter() + timeout
         self._publish_state(np.zeros(len(self.names)))
+        # the first step must not compile (tens of seconds after an install) inside the loop;
+        # the state is visible meanwhile, and the controller compiles its laws at the same time
+        with announce(self.log.info, PLANT, "the plant's forward dynamics and RK4 step"):
+            compile_plant(self.plant)
+        deadline = time.perf_counter() + timeout
         if self.mode == "lockstep":
             self.pacer.start(time.perf_counter())
         missing = self._missing()
