@@ -5,9 +5,9 @@ the first state; stamped with sim time), /clock while someone reads it, and the 
 /robot_description; applies /effort_controller/commands (topics and QoS:
 ``arm_ros.contract``; parameters: ``arm_sim.parameters``, all read-only).
 
-The initial state is published as soon as the node is up (before the plant's step is
-compiled: a first start after an install says so and takes tens of seconds), and again every
-0.2 s while the simulator waits (once, in its log, it says for whom and how long): for a controller (a
+The initial state is published as soon as the node is up, and again every 0.2 s while the
+plant's step compiles (a first start after an install says so: tens of seconds) and while the
+simulator waits (once, in its log, it says for whom and how long): for a controller (a
 reader of /joint_states that publishes commands) and the nodes of ``wait_for_readers``, at
 most ``startup_timeout`` s. lockstep: publish state k, wait for the command that answers it
 (the first valid command after the publish; ``command_timeout`` s), then step; with no
@@ -26,6 +26,7 @@ import gc
 import json
 import math
 import sys
+import threading
 import time
 
 import numpy as np
@@ -193,15 +194,32 @@ class Simulator(SuiteNode):
                 self.js_pub.publish(self.state_msg)
         return True
 
+    def _compile_plant(self) -> threading.Event:
+        """The first step must not compile inside the loop (tens of seconds after an install):
+        compile it in a thread, so that this one keeps the initial state visible meanwhile (a
+        reader matched after its first publish would get none). Set when done."""
+        done = threading.Event()
+
+        def compile_():
+            try:
+                with announce(self.log.info, PLANT, "the plant's forward dynamics and RK4 step"):
+                    compile_plant(self.plant)
+            finally:  # should it fail, the first step compiles instead
+                done.set()
+
+        threading.Thread(target=compile_, name="compile_plant", daemon=True).start()
+        return done
+
     def _start(self) -> bool:
-        """Publish the initial state at once and keep it visible while waiting for the
-        controller and the named readers (at most startup_timeout s). True when they came."""
+        """Publish the initial state at once and keep it visible while the plant's step
+        compiles, then while waiting for the controller and the named readers (at most
+        startup_timeout s: a node's own compile does not count). True when they came."""
         timeout = self.values["startup_timeout"]
         self._publish_state(np.zeros(len(self.names)))
-        # the first step must not compile (tens of seconds after an install) inside the loop;
-        # the state is visible meanwhile, and the controller compiles its laws at the same time
-        with announce(self.log.info, PLANT, "the plant's forward dynamics and RK4 step"):
-            compile_plant(self.plant)
+        compiled = self._compile_plant()
+        self._spin_until(compiled.is_set, math.inf)
+        if self.stop:
+            return False
         deadline = time.perf_counter() + timeout
         if self.mode == "lockstep":
             self.pacer.start(time.perf_counter())
