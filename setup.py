@@ -19,7 +19,7 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "pillow",
-                      "tqdm", "viser", "yourdfpy", "dask[distributed]", "pyarrow"],
+                      "tqdm", "viser", "yourdfpy", "dask[distributed]", "pyarrow", "mcap"],
     extras_require={
         "test": ["pytest", "pytest-timeout", "hypothesis", "yourdfpy", "colcon-common-extensions",
                  "psutil", "websockets"],

@@ -21,7 +21,6 @@ import shutil
 import struct
 import sys
 import tempfile
-from binascii import crc32
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -440,16 +439,11 @@ def planned_positions(bag: Bag, topic: str = PATH_TOPIC) -> np.ndarray | None:
 # ----------------------------------------------------------------------------------------------
 # Recovery of a bag whose recorder was killed
 
-_MAGIC = b"\x89MCAP0\r\n"
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
-_OP_DATA_END = 0x0F
-
-
 @dataclass(frozen=True)
 class Recovery:
     """What ``recover_bag`` did: messages kept per topic, bytes discarded at the end of the
     file, where the truncated original was kept, and why the scan stopped ("torn record",
-    "end of file", "malformed record at byte ...")."""
+    "end of file", "data end", "malformed record at byte ...")."""
 
     path: Path
     recovered: bool
@@ -459,102 +453,54 @@ class Recovery:
     stop: str
 
 
-class _Truncated(Exception):
-    """A record runs past the end of the data."""
+def _scan(source: Path, take) -> tuple[int, str]:
+    """Call ``take`` with every Schema, Channel and Message record of the MCAP file ``source``,
+    from the start up to the first record that is torn or does not parse; return (the byte
+    offset where the last complete record ends, why the scan stopped).
 
-
-class _Malformed(Exception):
-    """A complete record whose content does not parse."""
-
-
-def _take(buf: memoryview, pos: int, size: int) -> tuple[memoryview, int]:
-    if pos + size > len(buf):
-        raise _Truncated
-    return buf[pos:pos + size], pos + size
-
-
-def _u(buf: memoryview, pos: int, fmt: str) -> tuple[int, int]:
-    chunk, pos = _take(buf, pos, struct.calcsize(fmt))
-    return struct.unpack(fmt, chunk)[0], pos
-
-
-def _string(buf: memoryview, pos: int) -> tuple[str, int]:
-    size, pos = _u(buf, pos, "<I")
-    chunk, pos = _take(buf, pos, size)
-    return bytes(chunk).decode(), pos
-
-
-def _parse_record(op: int, body: memoryview, schemas: dict, channels: dict, messages: list,
-                  top_level: bool) -> None:
-    """Take one MCAP record (MCAP spec) into schemas, channels and messages."""
-    from rosbags.rosbag2.metadata import parse_qos
-
-    if op == _OP_SCHEMA:
-        sid, p = _u(body, 0, "<H")
-        name, p = _string(body, p)
-        encoding, p = _string(body, p)
-        data, p = _string(body, p)
-        schemas[sid] = (name, encoding, data)
-    elif op == _OP_CHANNEL:
-        cid, p = _u(body, 0, "<H")
-        sid, p = _u(body, p, "<H")
-        topic, p = _string(body, p)
-        encoding, p = _string(body, p)
-        length, p = _u(body, p, "<I")
-        meta, _ = _take(body, p, length)
-        qos, q = [], 0
-        while q < len(meta):
-            key, q = _string(meta, q)
-            value, q = _string(meta, q)
-            if key == "offered_qos_profiles":
-                qos = parse_qos(value)
-        channels[cid] = (topic, sid, encoding, qos)
-    elif op == _OP_MESSAGE:
-        # channel id u16, sequence u32, log time u64, publish time u64, then the payload
-        cid, _, log_time, _ = struct.unpack_from("<HIQQ", body, 0)
-        messages.append((cid, log_time, bytes(body[22:])))
-    elif op == _OP_CHUNK and top_level:
-        _, _, _, crc = struct.unpack_from("<QQQI", body, 0)
-        compression, p = _string(body, 28)
-        length, p = _u(body, p, "<Q")
-        records, _ = _take(body, p, length)
-        if compression:
-            # The recorder never compresses; such a chunk comes from another writer.
-            raise _Malformed(f"chunk compression {compression!r} is not supported by recovery")
-        if crc and crc != crc32(records):
-            raise _Malformed("chunk checksum mismatch")
-        # All or nothing: a chunk's messages are kept only if every record in it parses.
-        inner: tuple[dict, dict, list] = ({}, {}, [])
-        end, reason = _scan_records(records, *inner, top_level=False)
-        if end != len(records):
-            raise _Malformed(f"inside a chunk: {reason}")
-        schemas.update(inner[0])
-        channels.update(inner[1])
-        messages.extend(inner[2])
-
-
-def _scan_records(buf: memoryview, schemas: dict, channels: dict, messages: list,
-                  top_level: bool) -> tuple[int, str]:
-    """Parse the MCAP records of ``buf`` (each: opcode u8, length u64, body).
-
-    Returns (end of the last record taken, why the scan stopped); it stops at the first record
-    that is incomplete (the tail torn by a kill) or does not parse, and at the data end.
+    The records are read with the ``mcap`` library's StreamReader, which reads each chunk
+    whole (decompressing it and checking its CRC) before it yields any of its records, so a
+    chunk counts all or nothing.
     """
-    pos = good = 0
-    while pos < len(buf):
-        try:
-            op, pos = _u(buf, pos, "<B")
-            size, pos = _u(buf, pos, "<Q")
-            body, pos = _take(buf, pos, size)
-            if op in (_OP_FOOTER, _OP_DATA_END) and top_level:
-                return pos, "data end"
-            _parse_record(op, body, schemas, channels, messages, top_level)
-        except _Truncated:
-            return good, "torn record"
-        except (_Malformed, struct.error, UnicodeDecodeError) as exc:
-            return good, f"malformed record at byte {good}: {exc}"
-        good = pos
-    return good, "end of file"
+    import zstandard
+    from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
+    from mcap.records import Channel, DataEnd, Footer, Message, Schema
+    from mcap.stream_reader import MAGIC_SIZE, StreamReader
+
+    size = source.stat().st_size
+    if size < MAGIC_SIZE:
+        raise BagError(f"{source}: the file is empty: nothing was flushed before the recorder "
+                       f"stopped")
+    with open(source, "rb") as stream:
+        # A record said to be longer than the whole file is torn (or its length is): refused
+        # before it is read, instead of at the library's default of 4 GiB.
+        records = StreamReader(stream, validate_crcs=True, record_size_limit=size).records
+        good = MAGIC_SIZE
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:  # after a footer: a closed file
+                return good, "end of file"
+            except InvalidMagic:
+                raise BagError(f"{source}: not an MCAP file (bad magic)") from None
+            except (EndOfFile, struct.error, RecordLengthLimitExceeded) as exc:
+                # mcap 1.6 raises EndOfFile where a read finds no byte left and struct.error
+                # where it finds too few: the reader ran into the end of the file, unless this
+                # happened inside a chunk it had read whole (then that chunk is malformed)
+                if good == size:
+                    return good, "end of file"
+                if isinstance(exc, RecordLengthLimitExceeded) or stream.tell() == size:
+                    return good, "torn record"
+                return good, f"malformed record at byte {good}: {str(exc) or type(exc).__name__}"
+            except (McapError, ValueError, RuntimeError, zstandard.ZstdError) as exc:
+                # a chunk's CRC mismatch, a string that is not UTF-8, a chunk that does not
+                # decompress (lz4 raises RuntimeError): whole there, but corrupt
+                return good, f"malformed record at byte {good}: {exc}"
+            if isinstance(record, (DataEnd, Footer)):
+                return stream.tell(), "data end"
+            if isinstance(record, (Schema, Channel, Message)):
+                take(record)
+            good = stream.tell()
 
 
 def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
@@ -562,7 +508,8 @@ def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
 
     The recorder closes its MCAP chunk and flushes the file every ``flush_period``; on SIGKILL
     the file ends after the last flushed chunk (possibly in a torn record) and has no summary,
-    footer or metadata.yaml. This scans the file's records from the start, keeps every complete
+    footer or metadata.yaml. This reads the file's records from the start with the ``mcap``
+    library's stream reader (chunks compressed or not, their CRCs checked), keeps every complete
     chunk (schemas, channels, messages), drops the torn tail, and writes a new bag with the same
     topics, types and QoS in the same directory with ``rosbags``; the truncated file is kept as
     ``<name>.mcap.truncated`` unless keep_original is False. A bag that was closed is left as is
@@ -586,36 +533,39 @@ def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
             return Recovery(path, False, counts, 0, None, "closed bag")
         except ReaderError:
             pass  # metadata present but storage torn: rebuild below
-    data = memoryview(source.read_bytes())
-    if len(data) < len(_MAGIC):
-        raise BagError(f"{source}: the file is empty: nothing was flushed before the recorder "
-                       f"stopped")
-    if bytes(data[:8]) != _MAGIC:
-        raise BagError(f"{source}: not an MCAP file (bad magic)")
-    schemas: dict = {}
-    channels: dict = {}
-    messages: list = []
-    good, reason = _scan_records(data[8:], schemas, channels, messages, top_level=True)
-    good += len(_MAGIC)
+    from mcap.records import Channel, Message, Schema
+    from rosbags.rosbag2.metadata import parse_qos
+
+    size = source.stat().st_size
     typestore = _typestore()
+    schemas: dict[int, str] = {}  # schema id -> message type
+    connections: dict = {}        # channel id -> the rebuilt bag's connection
+    counts: dict[str, int] = {}
+
+    def take(record) -> None:
+        if isinstance(record, Schema):
+            schemas[record.id] = record.name
+        elif isinstance(record, Channel) and record.id not in connections:
+            msgtype = schemas.get(record.schema_id)
+            if msgtype not in typestore.types:
+                raise BagError(f"{source}: topic {record.topic}: type {msgtype} is not a ROS 2 "
+                               f"Jazzy type known to rosbags; cannot rebuild it")
+            qos = record.metadata.get("offered_qos_profiles")
+            connections[record.id] = writer.add_connection(
+                record.topic, msgtype, typestore=typestore,
+                serialization_format=record.message_encoding,
+                offered_qos_profiles=parse_qos(qos) if qos else [])
+            counts[record.topic] = 0
+        elif isinstance(record, Message) and record.channel_id in connections:
+            connection = connections[record.channel_id]
+            writer.write(connection, record.log_time, record.data)
+            counts[connection.topic] += 1
+
     temp = Path(tempfile.mkdtemp(prefix=f".{path.name}.recover-", dir=path.parent))
     try:
         rebuilt = temp / path.name
-        connections = {}
         with Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-            for cid, (topic, sid, encoding, qos) in sorted(channels.items()):
-                msgtype = schemas[sid][0] if sid in schemas else None
-                if msgtype not in typestore.types:
-                    raise BagError(f"{source}: topic {topic}: type {msgtype} is not a ROS 2 "
-                                   f"Jazzy type known to rosbags; cannot rebuild it")
-                connections[cid] = writer.add_connection(
-                    topic, msgtype, typestore=typestore, serialization_format=encoding,
-                    offered_qos_profiles=qos)
-            counts = {topic: 0 for topic, *_ in channels.values()}
-            for cid, log_time, payload in messages:
-                if cid in connections:
-                    writer.write(connections[cid], log_time, payload)
-                    counts[connections[cid].topic] += 1
+            good, reason = _scan(source, take)
         target = path / f"{path.name}.mcap"
         original = None
         if keep_original:
@@ -627,7 +577,7 @@ def recover_bag(path: str | Path, keep_original: bool = True) -> Recovery:
         os.replace(rebuilt / "metadata.yaml", path / "metadata.yaml")
     finally:
         shutil.rmtree(temp, ignore_errors=True)
-    return Recovery(path, True, counts, len(data) - good, original, reason)
+    return Recovery(path, True, counts, size - good, original, reason)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -1,11 +1,15 @@
 """Bag writing, reading and recovery without ROS: rosbags serializes the messages."""
+import base64
+import io
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
 
 import numpy as np
 import pytest
+from rosbags.interfaces import QosReliability
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -77,6 +81,95 @@ def test_unclosed_bag_is_refused_then_rebuilt_from_its_flushed_chunks(tmp_path):
     writer.close()
 
 
+def _mcap_library_file(compression: str, count: int):
+    """An MCAP file as another writer makes it (the ``mcap`` library's, chunked, compressed,
+    each chunk with its CRC), left open as a killed process leaves it: (its bytes, {file size
+    once a chunk was written: the messages written by then})."""
+    from mcap.writer import CompressionType, Writer
+    rng = np.random.default_rng(7)
+    stream = io.BytesIO()
+    writer = Writer(stream, chunk_size=2000, compression=CompressionType[compression])
+    writer.start(profile="ros2", library="test")
+    schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+    channel = writer.register_channel(TOPIC, "cdr", schema)
+    ends, payloads = {}, []
+    for k in range(count):
+        # random text: a compressed chunk stays far larger than its message index
+        text = base64.b64encode(rng.bytes(240)).decode()
+        payloads.append(TYPESTORE.serialize_cdr(STRING(data=text), "std_msgs/msg/String"))
+        before = len(stream.getbuffer())
+        writer.add_message(channel, log_time=1000 * k, data=payloads[-1], publish_time=1000 * k)
+        if len(stream.getbuffer()) != before:
+            ends[len(stream.getbuffer())] = k + 1
+    return bytes(stream.getbuffer()), ends, payloads
+
+
+@pytest.mark.parametrize("compression", ["ZSTD", "LZ4", "NONE"])
+def test_chunks_of_another_writer_compressed_or_not_are_recovered_up_to_a_tear(tmp_path,
+                                                                              compression):
+    data, ends, payloads = _mcap_library_file(compression, 40)
+    assert len(ends) >= 4, ends
+    cuts, start, before = {}, 0, 0  # cut -> (messages kept, where the kept records end)
+    for end, count in sorted(ends.items()):
+        cuts[end] = (count, end)                        # right after a chunk and its index
+        cuts[(start + end) // 2] = (before, start)      # inside the chunk: torn
+        start, before = end, count
+    for cut, (kept, good) in sorted(cuts.items()):
+        bag = tmp_path / f"cut{cut}"
+        bag.mkdir()
+        (bag / f"cut{cut}.mcap").write_bytes(data[:cut])
+        result = recover_bag(bag)
+        # a torn first chunk takes the channel definitions with it: an empty bag
+        assert result.counts == ({TOPIC: kept} if kept else {}), (cut, result)
+        assert result.stop == ("end of file" if cut in ends else "torn record"), (cut, result)
+        if kept:
+            assert result.discarded_bytes == cut - good, (cut, result)
+        assert _payloads(bag) == payloads[:kept]
+
+
+def test_a_chunk_whose_checksum_fails_ends_the_recovery_before_it(tmp_path):
+    data, ends, payloads = _mcap_library_file("NONE", 40)
+    first, second, third = sorted(ends)[:3]
+    broken = bytearray(data[:third])
+    broken[(first + second) // 2] ^= 0x01  # a message byte of the second chunk
+    bag = tmp_path / "crc"
+    bag.mkdir()
+    (bag / "crc.mcap").write_bytes(bytes(broken))
+    result = recover_bag(bag)
+    assert result.counts == {TOPIC: ends[first]}
+    assert result.stop.startswith(f"malformed record at byte {first}: crc validation failed")
+    assert result.discarded_bytes == third - first
+    assert _payloads(bag) == payloads[:ends[first]]
+
+
+def test_a_closed_file_without_its_metadata_is_rebuilt_from_its_data_section(tmp_path):
+    """The summary after the data end repeats the schemas and channels: it is not read again."""
+    bag = tmp_path / "bag"
+    writer = BagWriter(bag, {TOPIC: SUITE_TOPICS[TOPIC]})
+    for k in range(3):
+        writer.write(TOPIC, k, _string(k))
+    writer.close()
+    (bag / "metadata.yaml").unlink()
+    data = (bag / "bag.mcap").read_bytes()
+    # MCAP spec: the file ends with the footer record (summary start u64, summary offset
+    # start u64, summary CRC u32) and the magic; the summary starts right after the data end
+    (summary_start,) = struct.unpack_from("<Q", data, len(data) - 8 - 20)
+    assert 0 < summary_start < len(data)
+    result = recover_bag(bag)
+    assert result.recovered and result.stop == "data end" and result.counts == {TOPIC: 3}
+    assert result.discarded_bytes == len(data) - summary_start
+    assert _payloads(bag) == [_string(k) for k in range(3)]
+
+
+def test_a_file_that_is_not_mcap_is_refused(tmp_path):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag.mcap").write_bytes(b"not an mcap file at all")
+    with pytest.raises(BagError, match=r"bag.mcap: not an MCAP file \(bad magic\)"):
+        recover_bag(bag)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]  # no rebuild left behind
+
+
 def test_recover_from_the_shell(tmp_path, capsys):
     from arm_motion.bag import main
     writer = BagWriter(tmp_path / "bag", {TOPIC: SUITE_TOPICS[TOPIC]})
@@ -114,6 +207,11 @@ def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
     recover_bag(bag, keep_original=False)
     assert sorted(p.name for p in bag.iterdir()) == ["bag.mcap", "metadata.yaml"]
     np.testing.assert_array_equal(read_bag(bag)[contract.CLOCK_TOPIC.name].clock, np.arange(20.0))
+    # the rebuilt bag offers the topic's QoS again (for ros2 bag play): /clock is best effort
+    with Reader(bag) as reader:
+        (connection,) = reader.connections
+    (qos,) = connection.ext.offered_qos_profiles
+    assert qos.reliability == QosReliability.BEST_EFFORT and qos.depth == 1
 
 
 def test_read_errors_name_the_bag_and_topic(tmp_path):
