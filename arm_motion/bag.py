@@ -170,6 +170,18 @@ def offered_qos(kind: str):
                default, default, QosLiveliness.AUTOMATIC, default, False)
 
 
+def check_topics(topics: dict[str, tuple[str, str]]) -> None:
+    """BagError naming the first topic whose type rosbags cannot write or whose QoS kind is
+    not the contract's. topics: name -> (type, QoS kind)."""
+    typestore = _typestore()
+    for topic, (msgtype, kind) in topics.items():
+        if msgtype not in typestore.types:
+            raise BagError(f"topic {topic}: unknown message type {msgtype!r} "
+                           f"(expected a ROS 2 Jazzy type such as {JOINT_STATE})")
+        if kind not in contract.QOS_KINDS:
+            raise BagError(f"topic {topic}: unknown QoS kind {kind!r}")
+
+
 class BagWriter:
     """A rosbag2 bag (version 9, MCAP storage) being written with ``rosbags``, flushable.
 
@@ -184,13 +196,8 @@ class BagWriter:
         from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
         self.path = Path(path)
+        check_topics(topics)
         typestore = _typestore()
-        for topic, (msgtype, kind) in topics.items():
-            if msgtype not in typestore.types:
-                raise BagError(f"topic {topic}: unknown message type {msgtype!r} "
-                               f"(expected a ROS 2 Jazzy type such as {JOINT_STATE})")
-            if kind not in contract.QOS_KINDS:
-                raise BagError(f"topic {topic}: unknown QoS kind {kind!r}")
         try:
             self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
             self._writer.open()

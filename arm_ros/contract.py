@@ -13,7 +13,7 @@ SIMULATOR = "arm_simulator"
 CONTROLLER = "arm_controller"
 PLANNER = "arm_planner"
 RECORDER = "arm_recorder"
-NODES = (PLANNER, CONTROLLER, SIMULATOR)  # the three nodes with a parameter schema
+NODES = (PLANNER, CONTROLLER, SIMULATOR, RECORDER)  # every node, each with a parameter schema
 USER = "you"  # a topic the suite reads and a user (or a test) publishes
 
 

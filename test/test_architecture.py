@@ -72,8 +72,8 @@ def test_nothing_depends_on_the_orchestration_package():
 
 
 def test_the_parameter_schemas_and_the_contract_import_no_ros():
-    for rel in [f"{p}/parameters.py" for p in ("arm_control", "arm_planner", "arm_sim")] + sorted(
-            ROS_FREE_PLUMBING):
+    for rel in [f"{p}/parameters.py" for p in ("arm_control", "arm_planner", "arm_sim")] + [
+            "arm_motion/recorder_parameters.py"] + sorted(ROS_FREE_PLUMBING):
         imports = {_top(x) for x in _imports(ROOT / rel)} & set(ROS_MODULES)
         suite = {_top(x) for x in _imports(ROOT / rel)} & {"arm_ros"}
         assert not imports, rel

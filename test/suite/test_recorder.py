@@ -17,6 +17,7 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from arm_ros import contract
+from nodeprobe import START_TIMEOUT  # noqa: E402
 
 NAMES = [f"joint{i}" for i in range(1, 7)]
 LATCHED_TOPICS = (contract.TRAJECTORY.name, contract.PLANNED_PATH.name,
@@ -275,30 +276,142 @@ def test_states_of_another_robot_get_no_tf_and_one_warning(launch, ros_context, 
     node.destroy_node()
 
 
+def _one_error_line(proc) -> str:
+    """The one fatal line a node says on a bad configuration (the skeleton's convention)."""
+    log = proc.log_tail(50)
+    assert "Traceback" not in log, log
+    errors = [line for line in log.splitlines() if line.startswith(("[FATAL]", "[ERROR]"))]
+    assert len(errors) == 1, log
+    return errors[0]
+
+
+@pytest.mark.timeout(120)
+def test_bad_parameters_exit_2_with_one_line_naming_the_parameter(launch, tmp_path):
+    cases = [  # (parameters, the start of what the line says after the node's name)
+        ({"topics": ["joint_states"]}, "topics: 'joint_states': expected an absolute"),
+        ({"topics": ["/unknown"]}, "topics: /unknown is not a topic of the suite"),
+        ({"topics": '["/x:std_msgs/msg/Nope"]'}, "topics: message type std_msgs/msg/Nope"),
+        ({"topics": f'["{contract.TF.name}"]'}, "topics: /tf is written from /joint_states"),
+        ({"topics": '["/a b:std_msgs/msg/String"]'},
+         "topics: '/a b:std_msgs/msg/String': Invalid topic name"),
+        ({"topics": [""]}, "topics: expected topic names"),
+        ({"flush_period": 0.0}, "flush_period: expected a number > 0, got 0.0"),
+        ({"flush_period": "soon"}, "flush_period: expected a float, got 'soon'"),
+        ({"robot_description_file": "nope.yaml"},
+         "robot_description_file: expected an existing file, got 'nope.yaml'"),
+    ]
+    procs = [(launch("recorder", name=f"recorder_{i}", parameters={
+        "output": str(tmp_path / f"bag{i}"), **parameters}), i, text)
+        for i, (parameters, text) in enumerate(cases)]
+    for proc, i, text in procs:
+        assert proc.wait(30.0) == 2, proc.log_tail()
+        line = _one_error_line(proc)
+        assert f"[{contract.RECORDER}]: {text}" in line, (text, line)
+        assert not (tmp_path / f"bag{i}").exists()  # checked before the bag is made
+
+
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("parameters, message", [
-    ({"topics": ["joint_states"]}, "parameter topics: 'joint_states': expected an absolute"),
-    ({"topics": ["/unknown"]}, "parameter topics: /unknown is not a topic of the suite"),
-    ({"topics": '["/x:std_msgs/msg/Nope"]'}, "message type std_msgs/msg/Nope"),
-    ({"topics": "[/joint_states"}, "cannot start ROS"),
-    ({"flush_period": 0.0}, "parameter flush_period: expected a positive number"),
-    ({"flush_period": "soon"}, "flush_period"),  # wrong type: rclpy's own message, one line
-    ({"topics": '["/a b:std_msgs/msg/String"]'}, "Invalid topic name"),
-    ({"topics": f'["{contract.TF.name}"]'}, "parameter topics: /tf is written from /joint_states"),
-    ({"robot_description_file": "nope.yaml"}, "robot_description_file: expected an existing"),
-])
-def test_bad_parameters_are_one_clear_line(launch, tmp_path, parameters, message):
-    recorder = launch("recorder", parameters={"output": str(tmp_path / "bag"), **parameters})
-    assert recorder.wait(20.0) == 1, recorder.log_tail()
-    log = recorder.log_tail(50)
-    assert message in log and "Traceback" not in log, log
+def test_a_parameter_value_ros_cannot_parse_exits_2(launch, tmp_path):
+    recorder = launch("recorder", parameters={"output": str(tmp_path / "bag"),
+                                              "topics": "[/joint_states"})
+    assert recorder.wait(20.0) == 2, recorder.log_tail()
+    assert "cannot start ROS" in recorder.log_tail(50)
     assert not (tmp_path / "bag").exists()
 
 
 @pytest.mark.timeout(60)
 def test_an_existing_output_is_not_overwritten(launch, tmp_path):
     (tmp_path / "bag").mkdir()
+    (tmp_path / "bag" / "mine").write_text("kept")
     recorder = launch("recorder", parameters={"output": str(tmp_path / "bag")})
-    assert recorder.wait(20.0) == 1, recorder.log_tail()
-    log = recorder.log_tail(50)
-    assert "exists already" in log and "Traceback" not in log, log
+    assert recorder.wait(20.0) == 2, recorder.log_tail()
+    line = _one_error_line(recorder)
+    assert f"[{contract.RECORDER}]: output: " in line and "exists already" in line, line
+    assert (tmp_path / "bag" / "mine").read_text() == "kept"
+
+
+def _call(probe, kind, service, request):
+    client = probe.node.create_client(kind, f"/{contract.RECORDER}/{service}")
+    assert client.wait_for_service(timeout_sec=START_TIMEOUT)
+    # a node serves its parameters once it spins, and Fast DDS drops a response sent before
+    # the server has matched the client's reader: ask again if no answer came
+    for _ in range(4):
+        future = client.call_async(request)
+        if probe.spin_until(future.done, START_TIMEOUT / 4):
+            return future.result()
+        client.remove_pending_request(future)
+    raise AssertionError(f"no answer from {service}")
+
+
+@pytest.mark.timeout(90)
+def test_parameters_are_declared_with_descriptors_and_every_one_has_a_value(launch, probe,
+                                                                          tmp_path):
+    from rcl_interfaces.msg import ParameterType as T
+    from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
+    from arm_motion.recorder_parameters import SCHEMA
+    from arm_ros.params import defaults
+    recorder = launch("recorder", parameters={"output": str(tmp_path / "bag")})
+    assert recorder.wait_for_log("recording 10 topics", START_TIMEOUT), recorder.log_tail()
+    # ros2 param dump: every parameter of the schema is set, to its default but the one given
+    names = list(_call(probe, ListParameters, "list_parameters",
+                       ListParameters.Request()).result.names)
+    values = _call(probe, GetParameters, "get_parameters",
+                   GetParameters.Request(names=names)).values
+    dumped = {name: value for name, value in zip(names, values)
+              if name not in ("use_sim_time", "start_type_description_service")}
+    expected = {**defaults(SCHEMA), "output": str(tmp_path / "bag")}
+    assert set(dumped) == set(expected)
+    assert list(dumped["topics"].string_array_value) == expected["topics"]
+    assert dumped["topics"].string_array_value[-1] == contract.TF.name
+    assert dumped["flush_period"].double_value == 0.5
+    assert dumped["output"].string_value == str(tmp_path / "bag")
+    assert dumped["robot_description_file"].string_value == ""
+    # ros2 param describe: type, description with its unit, range, read-only
+    topics, output, flush, robot = _call(
+        probe, DescribeParameters, "describe_parameters", DescribeParameters.Request(
+            names=["topics", "output", "flush_period", "robot_description_file"])).descriptors
+    assert topics.type == T.PARAMETER_STRING_ARRAY and "/name:pkg/msg/Type" in topics.description
+    assert output.type == T.PARAMETER_STRING and "must not exist" in output.description
+    assert flush.type == T.PARAMETER_DOUBLE and flush.description.endswith("[s]")
+    assert flush.additional_constraints == "in (0, inf]"
+    assert robot.type == T.PARAMETER_STRING and "config/robot.yaml" in robot.description
+    assert all(d.read_only for d in (topics, output, flush, robot))
+    recorder.signal(signal.SIGINT)
+    assert recorder.wait(10.0) == 0, recorder.log_tail()
+
+
+@pytest.mark.timeout(60)
+def test_a_relative_robot_file_in_config_and_in_the_working_directory_is_config_s(
+        launch, probe, tmp_path, monkeypatch):
+    """The suite's one file rule (arm_model.paths): a relative name is taken in config/ if the
+    file is there, before the working directory."""
+    import yaml
+    from sensor_msgs.msg import JointState
+    from arm_model import Robot, config_file
+    from arm_motion.tf import read_tf
+    name = "robot_friction.yaml"
+    shipped = Robot.from_yaml(config_file(name))
+    data = yaml.safe_load(config_file(name).read_text())
+    data["joints"][0]["dh"]["d"] += 0.3  # the working directory's arm: its base 0.3 m taller
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    (cwd / name).write_text(yaml.safe_dump(data))
+    other = Robot.from_yaml(cwd / name)
+    monkeypatch.chdir(cwd)  # the recorder's working directory
+    bag_path = tmp_path / "bag"
+    recorder = launch("recorder", parameters={"output": str(bag_path),
+                                              "robot_description_file": name})
+    assert recorder.wait_for_log("recording 10 topics", START_TIMEOUT), recorder.log_tail()
+    publisher = probe.node.create_publisher(JointState, contract.JOINT_STATES.name,
+                                            QoSProfile(depth=100))
+    _wait_matched({contract.JOINT_STATES.name: publisher})
+    q = [0.3, -0.4, 0.5, 0.2, -0.6, 0.7]
+    publisher.publish(JointState(name=shipped.joint_names, position=q))
+    time.sleep(0.5)
+    recorder.signal(signal.SIGINT)
+    assert recorder.wait(10.0) == 0, recorder.log_tail()
+    (sample,) = read_tf(bag_path)
+    np.testing.assert_allclose(sample.compose("base_link", "tool0"), shipped.fkine(q),
+                               rtol=0, atol=1e-9)
+    assert abs(other.fkine(q)[2, 3] - shipped.fkine(q)[2, 3]) > 0.29  # the test tells them apart
+
