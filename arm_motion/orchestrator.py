@@ -169,6 +169,9 @@ def prepare(options: RunOptions) -> Prepared:
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     out_dir = Path(options.out) if options.out else \
         Path("runs") / f"{scenario.name}-{options.controller}-{stamp}"
+    # the recorder writes /tf for the plant's URDF joints
+    parameters[RECORDER].update(output=str(out_dir / "bag"),
+                                robot_description_file=str(plant_path))
     return Prepared(options, plant_robot, controller_robot, scenario, plan, parameters, out_dir)
 
 
@@ -240,7 +243,7 @@ def _run_dds(prepared: Prepared) -> Path:
     options = prepared.options
     out = prepared.out_dir
     params_file = out / "parameters.yaml"
-    bag_path = out / "bag"
+    bag_path = Path(prepared.parameters[RECORDER]["output"])
     if bag_path.exists():
         raise RunError(f"{bag_path} exists already: choose another --out")
     domain = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else \
@@ -250,9 +253,8 @@ def _run_dds(prepared: Prepared) -> Path:
     duration = float(prepared.parameters["arm_simulator"]["duration"])
     started: dict[str, NodeProcess] = {}
 
-    def start(name, parameters=None, params=True):
-        started[name] = NodeProcess(name, command(name, parameters,
-                                                  params_file if params else None), env, logs)
+    def start(name):
+        started[name] = NodeProcess(name, command(name, None, params_file), env, logs)
         return started[name]
 
     previous = {sig: signal.signal(sig, _raise_interrupted)
@@ -262,10 +264,7 @@ def _run_dds(prepared: Prepared) -> Path:
         # All four start at once: the nodes gate themselves (the controller waits for the
         # trajectory and for its readers, the simulator for its readers), so nothing is
         # published before the recorder listens.
-        # the recorder writes /tf for the plant's URDF joints
-        start("recorder", {"output": str(bag_path), "robot_description_file":
-                           prepared.parameters["arm_simulator"]["robot_description_file"]},
-              params=False)
+        start("recorder")
         start("planner")
         start("controller")
         simulator = start("simulator")

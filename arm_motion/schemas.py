@@ -1,4 +1,4 @@
-"""The three nodes' parameter schemas together, and the documents made from them and from the
+"""The four nodes' parameter schemas together, and the documents made from them and from the
 topic contract: ``config/gains.yaml``, the README's parameter tables and its topic table
 (``python -m arm_motion.schemas gains|readme|topics``); test/test_architecture.py holds the
 files to them."""
@@ -8,13 +8,15 @@ import sys
 import textwrap
 
 from arm_control.parameters import SCHEMA as CONTROLLER
+from arm_motion.recorder_parameters import SCHEMA as RECORDER
 from arm_planner.parameters import SCHEMA as PLANNER
 from arm_ros import contract
 from arm_ros.params import Schema, markdown_table, yaml_text
 from arm_sim.parameters import SCHEMA as SIMULATOR
 
 SCHEMAS: dict[str, Schema] = {contract.PLANNER: PLANNER, contract.CONTROLLER: CONTROLLER,
-                              contract.SIMULATOR: SIMULATOR}
+                              contract.SIMULATOR: SIMULATOR, contract.RECORDER: RECORDER}
+assert tuple(SCHEMAS) == contract.NODES, "a schema for every node of the contract"
 
 
 def gains_yaml() -> str:
@@ -33,7 +35,10 @@ def gains_yaml() -> str:
                      "run time" if param.runtime else ""]
             text = "; ".join(x for x in [param.description, *notes] if x)
             lines += textwrap.wrap(text, 96, initial_indent="    # ", subsequent_indent="    #   ")
-            lines.append(f"    {param.name}: {yaml_text(param.default)}")
+            # a long list (the recorder's topics) goes on over lines, as YAML's flow style allows
+            lines += textwrap.wrap(f"{param.name}: {yaml_text(param.default)}", 96,
+                                   initial_indent="    ", subsequent_indent="      ",
+                                   break_long_words=False, break_on_hyphens=False)
     return "\n".join(lines) + "\n"
 
 

@@ -130,3 +130,20 @@ arm_simulator:
     wrench_start: 0.0
     # sim time it stops (0 = never); [s]; [0, inf]
     wrench_stop: 0.0
+
+arm_recorder:
+  ros__parameters:
+    # topics to record: the suite's by name (all it publishes by default), another as
+    #   '/name:pkg/msg/Type' (reliable, volatile); /tf is written from /joint_states
+    topics: [/joint_states, /clock, /effort_controller/commands,
+      /arm_controller/joint_trajectory, /arm_controller/controller_state/reference,
+      /arm_controller/controller_state/error, /arm_controller/controller_state/output,
+      /arm_planner/planned_path, /robot_description, /tf]
+    # bag directory to create (it must not exist); '' = bag-YYYYmmdd-HHMMSS in the working
+    #   directory
+    output: ""
+    # the bag file is flushed this often: a SIGKILL loses at most the last period's messages
+    #   (python -m arm_motion.bag recover rebuilds the bag); [s]; (0, inf]
+    flush_period: 0.5
+    # the plant's robot YAML, whose URDF joints /tf carries; '' = config/robot.yaml
+    robot_description_file: ""

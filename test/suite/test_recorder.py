@@ -350,7 +350,10 @@ def test_parameters_are_declared_with_descriptors_and_every_one_has_a_value(laun
     from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
     from arm_motion.recorder_parameters import SCHEMA
     from arm_ros.params import defaults
-    recorder = launch("recorder", parameters={"output": str(tmp_path / "bag")})
+    from arm_model import config_file
+    # with the suite's parameter file, as the README's recipe starts the other nodes
+    recorder = launch("recorder", params_file=config_file("gains.yaml"),
+                      parameters={"output": str(tmp_path / "bag")})
     assert recorder.wait_for_log("recording 10 topics", START_TIMEOUT), recorder.log_tail()
     # ros2 param dump: every parameter of the schema is set, to its default but the one given
     names = list(_call(probe, ListParameters, "list_parameters",
@@ -415,3 +418,30 @@ def test_a_relative_robot_file_in_config_and_in_the_working_directory_is_config_
                                rtol=0, atol=1e-9)
     assert abs(other.fkine(q)[2, 3] - shipped.fkine(q)[2, 3]) > 0.29  # the test tells them apart
 
+
+def test_a_run_gives_the_recorder_its_section_of_the_parameter_file(tmp_path):
+    """``arm-motion run --gains FILE``: the file's arm_recorder values reach the recorder (the
+    run's parameters.yaml, which it is started with), with the run's bag and the plant's robot;
+    a bad one is refused before any node starts, naming the file, the section and the key."""
+    import yaml
+    from arm_model import config_file
+    from arm_motion import orchestrator
+    gains = yaml.safe_load(config_file("gains.yaml").read_text())
+    section = gains[contract.RECORDER]["ros__parameters"]
+    section["flush_period"] = 0.125
+    path = tmp_path / "gains.yaml"
+    path.write_text(yaml.safe_dump(gains))
+    options = orchestrator.RunOptions(scenario="step", gains=str(path), out=str(tmp_path / "run"),
+                                      robot="robot_friction.yaml")
+    prepared = orchestrator.prepare(options)
+    orchestrator.write_parameters(prepared, tmp_path / "parameters.yaml")
+    written = yaml.safe_load((tmp_path / "parameters.yaml").read_text())
+    recorder = written[contract.RECORDER]["ros__parameters"]
+    assert recorder["flush_period"] == 0.125 and recorder["topics"] == section["topics"]
+    assert recorder["output"] == str(tmp_path / "run" / "bag")
+    assert recorder["robot_description_file"] == str(config_file("robot_friction.yaml"))
+    section["flush_period"] = 0.0
+    path.write_text(yaml.safe_dump(gains))
+    with pytest.raises(ValueError, match=r"gains.yaml: arm_recorder.ros__parameters."
+                                         r"flush_period: expected a number > 0, got 0.0"):
+        orchestrator.prepare(options)
