@@ -149,10 +149,18 @@ def test_recorder_killed_mid_run_fails_the_run_and_the_flushed_data_is_recovered
         children = _named_children(run.pid, 4, START_TIMEOUT)
         _await_running(probe, run)
         seen = Seen(probe)
-        # the probe has received states for 2.5 s of wall time (its own reader is discovered
-        # some time into the run), so > 1 s of them are older than the last flush before the kill
-        assert probe.spin_until(lambda: seen.items and time.monotonic() - seen.items[0][0] >= 2.5,
-                                START_TIMEOUT + 30.0)
+
+        def stepping_for():
+            """Wall s since the probe's first state past the initial one: the simulator sends
+            state 0 again every 0.2 s until the controller answers it (once the planner's
+            trajectory has come), and /clock can come before that, with state 0."""
+            stepping = [t for t, s in seen.items if s > 0]
+            return time.monotonic() - stepping[0] if stepping else 0.0
+
+        # the probe has received the running states for 2.5 s of wall time (its own reader is
+        # discovered some time into the run), so > 1 s of them are older than the last flush
+        # before the kill
+        assert probe.spin_until(lambda: stepping_for() >= 2.5, START_TIMEOUT + 30.0)
         assert run.poll() is None, "the run ended before the kill"
         os.kill(children["recorder"], signal.SIGKILL)
         killed_at = time.monotonic()
