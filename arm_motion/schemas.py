@@ -1,4 +1,4 @@
-"""The three nodes' parameter schemas together, and the documents made from them and from the
+"""The four nodes' parameter schemas together, and the documents made from them and from the
 topic contract: ``config/gains.yaml``, the README's parameter tables and its topic table
 (``python -m arm_motion.schemas gains|readme|topics``); test/test_architecture.py holds the
 files to them."""
@@ -8,10 +8,13 @@ import sys
 import textwrap
 
 from arm_loop.settings import NODE_SCHEMAS
+from arm_motion.recorder_parameters import SCHEMA as RECORDER
 from arm_ros import contract
 from arm_ros.params import Schema, markdown_table, yaml_text
 
-SCHEMAS: dict[str, Schema] = dict(NODE_SCHEMAS)
+# the loop's nodes and the recorder, which is no node of the loop
+SCHEMAS: dict[str, Schema] = {**NODE_SCHEMAS, contract.RECORDER: RECORDER}
+assert tuple(SCHEMAS) == contract.NODES, "a schema for every node of the contract"
 
 
 def gains_yaml() -> str:
@@ -30,7 +33,10 @@ def gains_yaml() -> str:
                      "run time" if param.runtime else ""]
             text = "; ".join(x for x in [param.description, *notes] if x)
             lines += textwrap.wrap(text, 96, initial_indent="    # ", subsequent_indent="    #   ")
-            lines.append(f"    {param.name}: {yaml_text(param.default)}")
+            # a long list (the recorder's topics) goes on over lines, as YAML's flow style allows
+            lines += textwrap.wrap(f"{param.name}: {yaml_text(param.default)}", 96,
+                                   initial_indent="    ", subsequent_indent="      ",
+                                   break_long_words=False, break_on_hyphens=False)
     return "\n".join(lines) + "\n"
 
 
