@@ -10,15 +10,15 @@ link that carries them (``lumped_links``).
 
 The inertia matrix is eq. (18) summed by composite rigid bodies (the rotors as
 rank-one terms), and forward dynamics solves B qdd = tau - N by Cholesky. The
-``_into`` functions at the end work in preallocated data (``make_data``), allocate
-nothing, and are what the compiled closed loop (``arm_sim.compiled``) calls.
+``_into`` functions at the end work in preallocated data (``make_data``, a ``Data``),
+allocate nothing, and are what the compiled closed loop (``arm_sim.compiled``) calls.
 
-The constant model is one flat vector (``pack``), built once by ``arm_model.Robot``:
-dh (n, 4) [a, alpha, d, offset]; mass (n,) kg; com (n, 3) m in frame i;
-inertia (n, 3, 3) kg m^2 about com, frame-i axes; rotor (n,) kg m^2; ratio (n,);
-viscous (n,) N m s/rad; coulomb (n,) N m; gravity (3,) m/s^2 base frame.
+The constant model is one flat vector (``pack``), built once by ``arm_model.Robot``, and
+unpacked into the named arrays of ``Model`` (``unpack``) for the ``_into`` functions.
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -29,6 +29,55 @@ from numba import njit
 # behind its two wrappers). The public ``*_into`` calls stay boundaries: inlining them at the
 # closed loop's nine call sites took its first compilation from 23 s to 157 s, for no gain.
 kernel = njit(cache=True, inline="always")
+
+
+class Model(NamedTuple):
+    """The constant model of an n-joint arm as named arrays (``unpack`` builds it from
+    ``pack``): numba compiles a named tuple as a plain one, so a name costs nothing. Row i
+    belongs to joint i+1 and the link it moves, whose frame is DH frame i+1."""
+    dh: np.ndarray        # (n, 4) [a m, alpha rad, d m, offset rad]
+    mass: np.ndarray      # (n,) kg, the link with the stator of the next motor (lumped_links)
+    com: np.ndarray       # (n, 3) m, in the link's frame
+    inertia: np.ndarray   # (n, 3, 3) kg m^2 about the com, the link frame's axes
+    rotor: np.ndarray     # (n,) kg m^2, the joint's rotor: axial inertia I_m
+    ratio: np.ndarray     # (n,) its gear ratio k_r
+    viscous: np.ndarray   # (n,) N m s/rad
+    coulomb: np.ndarray   # (n,) N m
+    gravity: np.ndarray   # (3,) m/s^2, base frame
+    trig: np.ndarray      # (n, 2) cos and sin of alpha: computed once, not per call
+
+
+class Data(NamedTuple):
+    """Every scratch array of one ``forward_dynamics_into`` / ``inverse_dynamics_into`` call
+    (``make_data`` builds it: the Data of Pinocchio's Model/Data split), with what each holds
+    after a call. Rows of (n, ...) arrays are joints as in ``Model``; rows of (n+1, ...)
+    arrays are DH frames 0 (the base) to n."""
+    rot: np.ndarray              # (n, 3, 3) R(i, i+1) of row i
+    pos: np.ndarray              # (n, 3) m, O(i) -> O(i+1) in frame i+1
+    poses: np.ndarray            # (n+1, 4, 4) each frame's pose in the base frame, m
+    w: np.ndarray                # (n+1, 3) rad/s, the frame's angular velocity, in it
+    wd: np.ndarray               # (n+1, 3) rad/s^2, its angular acceleration, in it
+    acc: np.ndarray              # (n+1, 3) m/s^2, its origin's acceleration, in it
+    ac: np.ndarray               # (n, 3) m/s^2, the link's com acceleration, link frame
+    spin_rate: np.ndarray        # (n,) rad/s^2, the rotor's axial angular acceleration
+    rotor_moment: np.ndarray     # (n, 3) N m, the rotor's rate of angular momentum, in
+                                 # frame i (of the link carrying it)
+    tip_force: np.ndarray        # (3,) N, flange on environment, flange frame
+    tip_moment: np.ndarray       # (3,) N m, about the flange origin, flange frame
+    base_accel: np.ndarray       # (3,) m/s^2, base origin's acceleration (= -g), base frame
+    flange_rotation: np.ndarray  # (3, 3) R(0, n), built joint by joint
+    rotation_step: np.ndarray    # (3, 3) the next product of that chain
+    zeros: np.ndarray            # (n,) must hold zeros: the qdd of the bias N
+    bias: np.ndarray             # (n,) N m, N = C qd + Fv qd + Fs sgn qd + G + J^T F_e
+    inertia_matrix: np.ndarray   # (n, n) kg m^2, B(q)
+    cholesky: np.ndarray         # (n, n) L of B = L L^T, lower triangle
+    half_solve: np.ndarray       # (n,) L^-1 (tau - N)
+    net_torque: np.ndarray       # (n,) N m, tau - N
+    momentum: np.ndarray         # (3, n) composite body j's momentum per unit qd_j, base frame
+    angular: np.ndarray          # (3, n) its angular momentum about the base origin, likewise
+    world_inertia: np.ndarray    # (3, 3) kg m^2, a link's inertia in base axes
+    rotated: np.ndarray          # (3, 3) R I of that link
+    rotor_axis: np.ndarray       # (n,) u of rotor k: u_j = z_k . z_j (j < k), u_k = k_r
 
 
 def lumped_links(joints) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -83,34 +132,18 @@ def _link_rotations_trig(dh, trig, q, rot, pos):
         pos[i, 2] = dh[i, 2] * ca
 
 
-@njit(cache=True)
-def _workspace(n):
-    """Scratch arrays of one recursion (the per-call "data" of the Model/Data split),
-    carved from one buffer because each allocation costs more than the arithmetic."""
-    buffer = np.zeros(3 * (n + 1) * 3 + 3 * n + n + 3 * n + 27)
-    k = 3 * (n + 1)
-    w = buffer[0:k].reshape((n + 1, 3))
-    wd = buffer[k:2 * k].reshape((n + 1, 3))
-    acc = buffer[2 * k:3 * k].reshape((n + 1, 3))
-    k0 = 3 * k
-    ac = buffer[k0:k0 + 3 * n].reshape((n, 3))
-    spin_rate = buffer[k0 + 3 * n:k0 + 4 * n]
-    rotor_moment = buffer[k0 + 4 * n:k0 + 7 * n].reshape((n, 3))
-    vectors = buffer[k0 + 7 * n:k0 + 7 * n + 27].reshape((9, 3))
-    return w, wd, acc, ac, spin_rate, rotor_moment, vectors
-
-
 @kernel
-def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
-          tip_moment, tau, work):
-    """Newton-Euler recursion given precomputed rotations.
-
-    base_accel: (3,) acceleration of the base origin, base frame (= -g for gravity).
-    tip_force, tip_moment: (3,) wrench the flange exerts on the environment,
-    moment about the flange origin, in the flange frame. Writes tau (n,).
-    """
+def _rnea(model, data, qd, qdd, tau):
+    """Newton-Euler recursion into tau (n,) N m, given the link geometry (data.rot, data.pos),
+    the base origin's acceleration data.base_accel (base frame; -g for gravity) and the
+    wrench the flange exerts on the environment (data.tip_force, data.tip_moment, flange
+    frame)."""
     n = qd.shape[0]
-    w, wd, acc, ac, spin_rate, rotor_moment, _ = work
+    mass, com, inertia, rotor, ratio = model.mass, model.com, model.inertia, model.rotor, \
+        model.ratio
+    rot, pos, base_accel = data.rot, data.pos, data.base_accel
+    w, wd, acc, ac = data.w, data.wd, data.acc, data.ac
+    spin_rate, rotor_moment = data.spin_rate, data.rotor_moment
     # scalars and indices only: a view per vector costs more than its arithmetic
     for r in range(3):
         w[0, r] = 0.0
@@ -148,8 +181,8 @@ def _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, t
         ac[i, 0] = acc[i + 1, 0] + t0 + u0
         ac[i, 1] = acc[i + 1, 1] + t1 + u1
         ac[i, 2] = acc[i + 1, 2] + t2 + u2
-    f0, f1, f2 = tip_force[0], tip_force[1], tip_force[2]
-    n0, n1, n2 = tip_moment[0], tip_moment[1], tip_moment[2]
+    f0, f1, f2 = data.tip_force[0], data.tip_force[1], data.tip_force[2]
+    n0, n1, n2 = data.tip_moment[0], data.tip_moment[1], data.tip_moment[2]
     for i in range(n - 1, -1, -1):
         m = mass[i]
         F0 = m * ac[i, 0]; F1 = m * ac[i, 1]; F2 = m * ac[i, 2]
@@ -223,46 +256,16 @@ def pack(dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity) -> np.
 
 
 @kernel
-def _unpack(params, n):
-    k = 0
-    dh = params[k:k + 4 * n].reshape((n, 4))
-    k += 4 * n
-    mass = params[k:k + n]
-    k += n
-    com = params[k:k + 3 * n].reshape((n, 3))
-    k += 3 * n
-    inertia = params[k:k + 9 * n].reshape((n, 3, 3))
-    k += 9 * n
-    rotor = params[k:k + n]
-    ratio = params[k + n:k + 2 * n]
-    viscous = params[k + 2 * n:k + 3 * n]
-    coulomb = params[k + 3 * n:k + 4 * n]
-    gravity = params[k + 4 * n:k + 4 * n + 3]
-    return dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity
-
-
-@kernel
-def _bias_into(model, qd, rot, pos, work, out, tip_force, tip_moment, zeros, base_accel):
-    """``_bias`` from the unpacked model, given the flange wrench in the flange frame
-    (tip_force, tip_moment (3,)) and scratch: zeros (n,) (must hold zeros: the qdd of the
-    bias), base_accel (3,)."""
-    _rnea_friction(model, rot, pos, qd, zeros, tip_force, tip_moment, base_accel, out, work)
-
-
-@kernel
-def _rnea_friction(model, rot, pos, qd, qdd, tip_force, tip_moment, base_accel, out, work):
-    """Newton-Euler with gravity and the flange wrench, plus Fv qd + Fs sgn(qd), into ``out``
-    (n,) N m, from the unpacked model and the link geometry (rot, pos)."""
+def _rnea_friction(model, data, qd, qdd, out):
+    """Newton-Euler with gravity and the flange wrench (data.tip_force, data.tip_moment),
+    plus Fv qd + Fs sgn(qd), into ``out`` (n,) N m, given the link geometry (data.rot,
+    data.pos)."""
     n = qd.shape[0]
-    dh, mass, com, inertia, rotor, ratio = model[0], model[1], model[2], model[3], model[4], \
-        model[5]
-    viscous, coulomb, gravity = model[6], model[7], model[8]
     for r in range(3):
-        base_accel[r] = -gravity[r]
-    _rnea(dh, mass, com, inertia, rotor, ratio, rot, pos, qd, qdd, base_accel, tip_force,
-          tip_moment, out, work)
+        data.base_accel[r] = -model.gravity[r]
+    _rnea(model, data, qd, qdd, out)
     for i in range(n):
-        out[i] += viscous[i] * qd[i] + coulomb[i] * np.sign(qd[i])
+        out[i] += model.viscous[i] * qd[i] + model.coulomb[i] * np.sign(qd[i])
 
 
 @kernel
@@ -279,14 +282,6 @@ def _point_jacobian(poses, count, point, out):
         out[2, j] = z[0] * dy - z[1] * dx
 
 
-@njit(cache=True)
-def _inertia_from_frames(params, poses, out):
-    """B(q) (eq. 18 with axial rotors) from the frames' poses into ``out``."""
-    n = out.shape[0]
-    _inertia_into(_unpack(params, n), poses, out, np.empty((3, n)), np.empty((3, n)),
-                  np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
-
-
 @kernel
 def _inertia_into(model, poses, out, momentum, angular, world, tmp, u):
     """B(q) of eq. (18) by composite rigid bodies, into ``out`` (n, n) kg m^2: the bodies'
@@ -299,7 +294,8 @@ def _inertia_into(model, poses, out, momentum, angular, world, tmp, u):
     tmp (3, 3); u (n,).
     """
     n = out.shape[0]
-    mass, com, inertia, rotor, ratio = model[1], model[2], model[3], model[4], model[5]
+    mass, com, inertia, rotor, ratio = model.mass, model.com, model.inertia, model.rotor, \
+        model.ratio
     total = 0.0
     h0 = h1 = h2 = 0.0
     j00 = j11 = j22 = j01 = j02 = j12 = 0.0
@@ -388,10 +384,15 @@ def inverse_dynamics(params, q, qd, qdd, wrench):
 
 @njit(cache=True)
 def inertia_matrix(params, q):
-    """B(q), (n, n) kg m^2."""
+    """B(q), (n, n) kg m^2 (eq. 18 with axial rotors)."""
     n = q.shape[0]
+    model = unpack(params)
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    _link_rotations_trig(model.dh, model.trig, q, rot, pos)
     out = np.empty((n, n))
-    _inertia_from_frames(params, frames(params, q), out)
+    _inertia_into(model, _frames_from_geometry(rot, pos), out, np.empty((3, n)),
+                  np.empty((3, n)), np.empty((3, 3)), np.empty((3, 3)), np.empty(n))
     return out
 
 
@@ -524,7 +525,9 @@ def inertia_derivative(params, q):
     z_k x axis, points z_k x (p - O_k), world inertias S W - W S.
     """
     n = q.shape[0]
-    _, mass, com, inertia, rotor, ratio, _, _, _ = _unpack(params, n)
+    model = unpack(params)
+    mass, com, inertia, rotor, ratio = model.mass, model.com, model.inertia, model.rotor, \
+        model.ratio
     poses = frames(params, q)
     out = np.zeros((n, n, n))
     jp = np.zeros((3, n))
@@ -596,18 +599,18 @@ def coriolis(params, q, qd):
 
 
 # ----------------------------------------------------------------------------------------------
-# Allocation-free forward and inverse dynamics: the Model/Data split of Pinocchio. ``params``
-# is the model (constant, shared); ``make_data(n)`` the data (every scratch array of one call,
-# made once and reused). The arithmetic is that of the allocating functions above, which call
-# these, so both give the same bits.
+# Allocation-free forward and inverse dynamics: the Model/Data split of Pinocchio. ``unpack``
+# gives the model (constant, shared); ``make_data(n)`` the data (every scratch array of one
+# call, made once and reused). The arithmetic is that of the allocating functions above,
+# which call these, so both give the same bits.
 
 
 @njit(cache=True)
 def make_data(n):
-    """Scratch of ``forward_dynamics_into`` / ``inverse_dynamics_into`` for an n-joint model:
-    a tuple of arrays carved from one buffer (one allocation)."""
-    sizes = (9 * n, 3 * n, 16 * (n + 1), 3, 3, 3, 9, 9, n, n, n * n, n * n, n, n, 3 * n,
-             3 * n, 3, 9, 9, n)
+    """The ``Data`` of ``forward_dynamics_into`` / ``inverse_dynamics_into`` for an n-joint
+    model: its arrays carved from one buffer (one allocation), zeroed."""
+    sizes = (9 * n, 3 * n, 16 * (n + 1), 3 * (n + 1), 3 * (n + 1), 3 * (n + 1), 3 * n, n,
+             3 * n, 3, 3, 3, 9, 9, n, n, n * n, n * n, n, n, 3 * n, 3 * n, 9, 9, n)
     total = 0
     for size in sizes:
         total += size
@@ -617,33 +620,42 @@ def make_data(n):
     for size in sizes:
         views.append(buffer[k:k + size])
         k += size
-    rot = views[0].reshape((n, 3, 3))
-    pos = views[1].reshape((n, 3))
-    poses = views[2].reshape((n + 1, 4, 4))
-    tip_force, tip_moment, base_accel = views[3], views[4], views[5]
-    total3, step3 = views[6].reshape((3, 3)), views[7].reshape((3, 3))
-    zeros, bias = views[8], views[9]
-    b, low = views[10].reshape((n, n)), views[11].reshape((n, n))
-    y, rhs = views[12], views[13]
-    jp, jo = views[14].reshape((3, n)), views[15].reshape((3, n))
-    centre, world, tmp = views[16], views[17].reshape((3, 3)), views[18].reshape((3, 3))
-    u = views[19]
-    return (rot, pos, poses, _workspace(n), tip_force, tip_moment, base_accel, total3, step3,
-            zeros, bias, b, low, y, rhs, jp, jo, centre, world, tmp, u)
+    return Data(rot=views[0].reshape((n, 3, 3)), pos=views[1].reshape((n, 3)),
+                poses=views[2].reshape((n + 1, 4, 4)), w=views[3].reshape((n + 1, 3)),
+                wd=views[4].reshape((n + 1, 3)), acc=views[5].reshape((n + 1, 3)),
+                ac=views[6].reshape((n, 3)), spin_rate=views[7],
+                rotor_moment=views[8].reshape((n, 3)), tip_force=views[9],
+                tip_moment=views[10], base_accel=views[11],
+                flange_rotation=views[12].reshape((3, 3)),
+                rotation_step=views[13].reshape((3, 3)), zeros=views[14], bias=views[15],
+                inertia_matrix=views[16].reshape((n, n)), cholesky=views[17].reshape((n, n)),
+                half_solve=views[18], net_torque=views[19], momentum=views[20].reshape((3, n)),
+                angular=views[21].reshape((3, n)), world_inertia=views[22].reshape((3, 3)),
+                rotated=views[23].reshape((3, 3)), rotor_axis=views[24])
 
 
 @njit(cache=True)
 def unpack(params):
-    """The model of ``pack`` as its tuple of arrays (dh, mass, com, inertia, rotor, ratio,
-    viscous, coulomb, gravity, trig: cos and sin of each alpha (n, 2)), the first argument of
-    the ``_into`` functions: unpacked once per loop, not per call."""
+    """The ``Model`` of ``pack``'s vector, the first argument of the ``_into`` functions:
+    unpacked once per loop, not per call."""
     n = (params.shape[0] - 3) // 21
-    dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity = _unpack(params, n)
+    k = 0
+    dh = params[k:k + 4 * n].reshape((n, 4))
+    k += 4 * n
+    mass = params[k:k + n]
+    k += n
+    com = params[k:k + 3 * n].reshape((n, 3))
+    k += 3 * n
+    inertia = params[k:k + 9 * n].reshape((n, 3, 3))
+    k += 9 * n
     trig = np.empty((n, 2))
     for i in range(n):
         trig[i, 0] = np.cos(dh[i, 1])
         trig[i, 1] = np.sin(dh[i, 1])
-    return dh, mass, com, inertia, rotor, ratio, viscous, coulomb, gravity, trig
+    return Model(dh=dh, mass=mass, com=com, inertia=inertia, rotor=params[k:k + n],
+                 ratio=params[k + n:k + 2 * n], viscous=params[k + 2 * n:k + 3 * n],
+                 coulomb=params[k + 3 * n:k + 4 * n], gravity=params[k + 4 * n:k + 4 * n + 3],
+                 trig=trig)
 
 
 @njit(cache=True)
@@ -652,14 +664,15 @@ def forward_dynamics_into(model, q, qd, tau, wrench, data, out):
     ``unpack``-ed model with the scratch ``data`` of ``make_data``: no allocation. Raises
     ValueError if B is not positive definite."""
     n = q.shape[0]
-    (rot, pos, poses, work, tip_force, tip_moment, base_accel, total3, step3, zeros, bias, b,
-     low, y, rhs, jp, jo, centre, world, tmp, u) = data
-    _link_rotations_trig(model[0], model[9], q, rot, pos)
-    _frames_into(rot, pos, poses)
+    _link_rotations_trig(model.dh, model.trig, q, data.rot, data.pos)
+    _frames_into(data.rot, data.pos, data.poses)
     # R(0, n) is the flange frame's rotation, the same product _tip_wrench forms
-    _wrench_in_frame(poses[n], wrench, tip_force, tip_moment)
-    _bias_into(model, qd, rot, pos, work, bias, tip_force, tip_moment, zeros, base_accel)
-    _inertia_into(model, poses, b, jp, jo, world, tmp, u)
+    _wrench_in_frame(data.poses[n], wrench, data.tip_force, data.tip_moment)
+    bias, b, low = data.bias, data.inertia_matrix, data.cholesky
+    y, rhs = data.half_solve, data.net_torque
+    _rnea_friction(model, data, qd, data.zeros, bias)
+    _inertia_into(model, data.poses, b, data.momentum, data.angular, data.world_inertia,
+                  data.rotated, data.rotor_axis)
     for i in range(n):
         rhs[i] = tau[i] - bias[i]
     # Cholesky B = L L^T, then two triangular solves
@@ -691,8 +704,7 @@ def inverse_dynamics_into(model, q, qd, qdd, wrench, data, out):
     """tau = B qdd + C qd + Fv qd + Fs sgn(qd) + G + J^T F_e into ``out`` (n,) N m
     (paper eq. 30), from the ``unpack``-ed model with the scratch ``data`` of ``make_data``:
     no allocation."""
-    rot, pos, work, tip_force, tip_moment, base_accel = (data[0], data[1], data[3], data[4],
-                                                         data[5], data[6])
-    _link_rotations_trig(model[0], model[9], q, rot, pos)
-    _tip_wrench_into(rot, wrench, tip_force, tip_moment, data[7], data[8])
-    _rnea_friction(model, rot, pos, qd, qdd, tip_force, tip_moment, base_accel, out, work)
+    _link_rotations_trig(model.dh, model.trig, q, data.rot, data.pos)
+    _tip_wrench_into(data.rot, wrench, data.tip_force, data.tip_moment, data.flange_rotation,
+                     data.rotation_step)
+    _rnea_friction(model, data, qd, qdd, out)
