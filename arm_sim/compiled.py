@@ -15,6 +15,8 @@ times t_k (integer nanoseconds, as every node reads them) and the disturbance se
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -23,6 +25,88 @@ from arm_sim.plant import PlantDivergence, seconds, step_time_ns
 
 CTC, PDG = 0, 1
 _OK, _NOT_FINITE, _TOO_FAST, _BAD_COMMAND = 0, 1, 2, 3
+
+
+# What the loop takes and returns, as named tuples: numba compiles them as plain tuples.
+class Trajectory(NamedTuple):
+    """The controller's JointTrajectory as ``_sample`` reads it."""
+    present: bool          # False: no trajectory, hold the first position
+    times: np.ndarray      # (m,) s from the trajectory's time zero, the knots
+    positions: np.ndarray  # (m, n) rad at the knots
+    table: np.ndarray      # (max(m - 1, 1), 6, 3n) per segment, the coefficients of s^0..s^5
+    #                        of q (rad), qd (rad/s), qdd (rad/s^2), s = t - times[segment]
+    start: float           # s, sim time of the trajectory's time zero
+
+
+class Wrench(NamedTuple):
+    """A FlangeWrench: ``wrench`` from ``start`` until ``stop``."""
+    wrench: np.ndarray  # (6,) N, N m, base frame, exerted by the flange on the environment
+    start: float        # s
+    stop: float         # s; 0: never
+
+
+class CompiledPlant(NamedTuple):
+    """The Plant as the loop steps it."""
+    model: fast.Model
+    limits: np.ndarray       # (n,) N m, the effort limits the command is saturated at
+    bound: np.ndarray        # (n,) rad/s, |qd| beyond it is a divergence
+    substeps: int            # RK4 steps per period
+    dt: float                # s, the period
+    disturbance: np.ndarray  # (steps, n) N m, d(t_k)
+    disturbed: bool          # False: disturbance kind "none" (its zero rows are not added)
+    wrench: Wrench
+
+
+class CompiledController(NamedTuple):
+    """The Controller as the loop updates it."""
+    model: fast.Model      # the controller's model (it may differ from the plant's)
+    law: int               # CTC or PDG
+    gravity: bool          # PD+G adds G(q)
+    kp: np.ndarray         # (n,) 1/s^2 for CTC's acceleration, N m/rad for PD+G
+    kv: np.ndarray         # (n,) 1/s for CTC, N m s/rad for PD+G
+    limits: np.ndarray     # (n,) N m, the controller model's effort limits
+    trajectory: Trajectory
+    knows_wrench: bool     # CTC compensates the plant's flange wrench
+
+
+class Rows(NamedTuple):
+    """The loop's record, each (steps, n), row k at t_k."""
+    q: np.ndarray            # rad, the state the controller read
+    qd: np.ndarray           # rad/s
+    tau_applied: np.ndarray  # N m, saturated at the plant's limits, disturbance added
+    tau_command: np.ndarray  # N m, the controller's output
+    q_d: np.ndarray          # rad, the reference
+    qd_d: np.ndarray         # rad/s
+    qdd_d: np.ndarray        # rad/s^2
+
+
+class Outcome(NamedTuple):
+    """How ``_loop`` ended."""
+    steps: int     # periods done
+    status: int    # _OK, _NOT_FINITE, _TOO_FAST or _BAD_COMMAND
+    joint: int     # the joint at fault (0 when _OK)
+    q: float       # rad, its position after the failed step; N m, the command (_BAD_COMMAND)
+    qd: float      # rad/s, its velocity after the failed step
+
+
+class Stages(NamedTuple):
+    """RK4's stages, each (n,): accelerations a1..a4 rad/s^2, velocities v2..v4 rad/s and a
+    stage's position x rad."""
+    a1: np.ndarray
+    a2: np.ndarray
+    a3: np.ndarray
+    a4: np.ndarray
+    v2: np.ndarray
+    v3: np.ndarray
+    v4: np.ndarray
+    x: np.ndarray
+
+
+class ControlScratch(NamedTuple):
+    """Scratch of ``_control``."""
+    v: np.ndarray       # (n,) rad/s^2, CTC's commanded acceleration; N m, PD+G's G(q)
+    zeros: np.ndarray   # (n,) must hold zeros: qd and qdd of G(q)
+    wrench: np.ndarray  # (6,) N, N m, the wrench the law compensates, base frame
 
 
 def step_times(count: int, rate_hz: float) -> np.ndarray:
@@ -86,29 +170,32 @@ def _wrench_at(t, wrench, start, stop, out):
 
 
 @njit(cache=True)
-def _control(model, law, gravity, kp, kv, limits, traj, hold_q, known, wrench, t, q, qd,
-             q_d, qd_d, qdd_d, scratch, data, tau):
+def _control(controller, hold_q, wrench, t, q, qd, q_d, qd_d, qdd_d, scratch, data, tau):
     """Controller.update(t, q, qd): the saturated command into tau, the reference into
-    q_d, qd_d, qdd_d. traj = (has trajectory, times, positions, table, start)."""
+    q_d, qd_d, qdd_d (n,); ``wrench`` the plant's (a Wrench), ``data`` the fast.Data of the
+    controller's model."""
     n = q.shape[0]
-    has_trajectory, times, positions, table, start = traj
-    if has_trajectory:
-        _sample(times, positions, table, t - start, q_d, qd_d, qdd_d)
+    model, kp, kv, limits = controller.model, controller.kp, controller.kv, controller.limits
+    trajectory = controller.trajectory
+    if trajectory.present:
+        _sample(trajectory.times, trajectory.positions, trajectory.table,
+                t - trajectory.start, q_d, qd_d, qdd_d)
     else:
         for j in range(n):
             q_d[j] = hold_q[j]
             qd_d[j] = 0.0
             qdd_d[j] = 0.0
-    v, zeros, w = scratch
-    if law == CTC:
-        if known:
-            _wrench_at(t, wrench[0], wrench[1], wrench[2], w)
+    v, zeros, w = scratch.v, scratch.zeros, scratch.wrench
+    if controller.law == CTC:
+        if controller.knows_wrench:
+            _wrench_at(t, wrench.wrench, wrench.start, wrench.stop, w)
         else:
             w[:] = 0.0
         for j in range(n):
             v[j] = qdd_d[j] + kv[j] * (qd_d[j] - qd[j]) + kp[j] * (q_d[j] - q[j])
         fast.inverse_dynamics_into(model, q, qd, v, w, data, tau)
     else:
+        gravity = controller.gravity
         if gravity:
             w[:] = 0.0
             fast.inverse_dynamics_into(model, q, zeros, zeros, w, data, v)
@@ -122,10 +209,11 @@ def _control(model, law, gravity, kp, kv, limits, traj, hold_q, known, wrench, t
 
 @njit(cache=True)
 def _rk4_zoh(model, q, qd, tau, wrench, h, substeps, data, stages, q_out, qd_out):
-    """arm_sim.integrate._rk4 without allocation, into q_out, qd_out."""
+    """arm_sim.integrate._rk4 without allocation, into q_out, qd_out; ``stages`` its Stages."""
     half = 0.5 * h
     sixth = h / 6.0
-    a1, a2, a3, a4, v2, v3, v4, x = stages
+    a1, a2, a3, a4 = stages.a1, stages.a2, stages.a3, stages.a4
+    v2, v3, v4, x = stages.v2, stages.v3, stages.v4, stages.x
     n = q.shape[0]
     q_out[:] = q
     qd_out[:] = qd
@@ -149,24 +237,27 @@ def _rk4_zoh(model, q, qd, tau, wrench, h, substeps, data, stages, q_out, qd_out
 
 
 @njit(cache=True)
-def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, disturbed,
-          plant_wrench, ctl_model, law, gravity, kp, kv, ctl_limits, traj, known, delay,
-          continuous, q, qd, rows):
-    """The closed loop over len(times) - 1 steps from the state (q, qd), written into
-    ``rows`` = (q, qd, tau_applied, tau_command, q_d, qd_d, qdd_d), each (K, n).
+def _loop(plant, controller, delay, continuous, times, q, qd, rows):
+    """The closed loop of a CompiledPlant and a CompiledController over len(times) - 1 steps
+    (times (K + 1,) s) from the state (q, qd) (n,), written into ``rows`` (Rows, each
+    (K, n)); ``delay`` 1 applies each command one period late, ``continuous`` re-evaluates
+    the law at every RK4 stage.
 
-    Returns (steps done, status, joint, q value, qd value): status 0, or 1 (state not
-    finite), 2 (velocity beyond bound), 3 (non-finite command) at that joint; q, qd then
-    hold the state before the failed step (as the Plant leaves it).
+    Returns an Outcome; q, qd then hold the state before the failed step (as the Plant
+    leaves it).
     """
     n = q.shape[0]
     steps = times.shape[0] - 1
-    out_q, out_qd, out_applied, out_command, out_q_d, out_qd_d, out_qdd_d = rows
+    plant_model, plant_limits, bound = plant.model, plant.limits, plant.bound
+    substeps, disturbance, disturbed = plant.substeps, plant.disturbance, plant.disturbed
+    plant_wrench = plant.wrench
+    out_q, out_qd, out_applied, out_command = rows.q, rows.qd, rows.tau_applied, rows.tau_command
+    out_q_d, out_qd_d, out_qdd_d = rows.q_d, rows.qd_d, rows.qdd_d
     data = fast.make_data(n)
     ctl_data = fast.make_data(n)
-    stages = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-              np.empty(n), np.empty(n))
-    scratch = (np.empty(n), np.zeros(n), np.zeros(6))
+    stages = Stages(np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                    np.empty(n), np.empty(n), np.empty(n))
+    scratch = ControlScratch(np.empty(n), np.zeros(n), np.zeros(6))
     hold_q = q.copy()
     tau_command = np.empty(n)
     pending = np.zeros(n)
@@ -174,17 +265,19 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
     tau = np.empty(n)
     w = np.empty(6)
     q_new, qd_new = np.empty(n), np.empty(n)
-    ref = (np.empty(n), np.empty(n), np.empty(n))
+    # a stage's reference: the record keeps the step's only
+    stage_q_d, stage_qd_d, stage_qdd_d = np.empty(n), np.empty(n), np.empty(n)
     stage_tau = np.empty(n)
     sq, sqd = np.empty(n), np.empty(n)
-    h = dt / substeps
+    h = plant.dt / substeps
     half = 0.5 * h
     sixth = h / 6.0
-    a1, a2, a3, a4, v2, v3, v4, x = stages
+    a1, a2, a3, a4 = stages.a1, stages.a2, stages.a3, stages.a4
+    v2, v3, v4 = stages.v2, stages.v3, stages.v4
     for k in range(steps):
         t = times[k]
-        _control(ctl_model, law, gravity, kp, kv, ctl_limits, traj, hold_q, known, plant_wrench,
-                 t, q, qd, out_q_d[k], out_qd_d[k], out_qdd_d[k], scratch, ctl_data, tau_command)
+        _control(controller, hold_q, plant_wrench, t, q, qd, out_q_d[k], out_qd_d[k],
+                 out_qdd_d[k], scratch, ctl_data, tau_command)
         out_q[k] = q
         out_qd[k] = qd
         out_command[k] = tau_command
@@ -193,7 +286,7 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
             pending[:] = tau_command
         else:
             applied[:] = tau_command
-        _wrench_at(t, plant_wrench[0], plant_wrench[1], plant_wrench[2], w)
+        _wrench_at(t, plant_wrench.wrench, plant_wrench.start, plant_wrench.stop, w)
         if continuous:
             # torque(s, q, qd) = sat(law(s, q, qd)) + d(t_k), re-evaluated at every RK4 stage
             for j in range(n):
@@ -223,9 +316,8 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
                             sqd[j] = qd_new[j] + h * a3[j]
                         # the last stage reads a piecewise-smooth reference from the left
                         st = np.nextafter(s + h, s)
-                    _control(ctl_model, law, gravity, kp, kv, ctl_limits, traj, hold_q, known,
-                             plant_wrench, st, sq, sqd, ref[0], ref[1], ref[2], scratch,
-                             ctl_data, stage_tau)
+                    _control(controller, hold_q, plant_wrench, st, sq, sqd, stage_q_d,
+                             stage_qd_d, stage_qdd_d, scratch, ctl_data, stage_tau)
                     for j in range(n):
                         stage_tau[j] = _clip(stage_tau[j], plant_limits[j]) + disturbance[k, j]
                     a = a1 if stage == 0 else (a2 if stage == 1 else (a3 if stage == 2 else a4))
@@ -242,7 +334,7 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
         else:
             for j in range(n):
                 if not np.isfinite(applied[j]):
-                    return k, _BAD_COMMAND, j, applied[j], 0.0
+                    return Outcome(k, _BAD_COMMAND, j, applied[j], 0.0)
             for j in range(n):
                 tau[j] = _clip(applied[j], plant_limits[j])
                 if disturbed:
@@ -251,13 +343,13 @@ def _loop(plant_model, plant_limits, bound, substeps, dt, times, disturbance, di
         out_applied[k] = tau
         for j in range(n):
             if not (np.isfinite(q_new[j]) and np.isfinite(qd_new[j])):
-                return k + 1, _NOT_FINITE, j, q_new[j], qd_new[j]
+                return Outcome(k + 1, _NOT_FINITE, j, q_new[j], qd_new[j])
         for j in range(n):
             if abs(qd_new[j]) > bound[j]:
-                return k + 1, _TOO_FAST, j, q_new[j], qd_new[j]
+                return Outcome(k + 1, _TOO_FAST, j, q_new[j], qd_new[j])
         q[:] = q_new
         qd[:] = qd_new
-    return steps, _OK, 0, 0.0, 0.0
+    return Outcome(steps, _OK, 0, 0.0, 0.0)
 
 
 def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str = "zoh",
@@ -285,45 +377,50 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
     sequence = disturbance.torques(times[:steps], advance=False)
     trajectory = controller.trajectory
     if trajectory is None:
-        traj = (False, np.zeros(1), np.zeros((1, n)), np.zeros((1, 6, 3 * n)), 0.0)
+        traj = Trajectory(False, np.zeros(1), np.zeros((1, n)), np.zeros((1, 6, 3 * n)), 0.0)
     else:
         table = trajectory.segment_table
         if table.shape[0] == 0:
             table = np.zeros((1, 6, 3 * n))
-        traj = (True, np.ascontiguousarray(trajectory.times),
-                np.ascontiguousarray(trajectory.positions), np.ascontiguousarray(table),
-                float(controller.start))
+        traj = Trajectory(True, np.ascontiguousarray(trajectory.times),
+                          np.ascontiguousarray(trajectory.positions),
+                          np.ascontiguousarray(table), float(controller.start))
     wrench = plant.wrench
-    plant_wrench = (np.ascontiguousarray(wrench.wrench, dtype=float), float(wrench.start),
-                    float(wrench.stop))
-    rows = tuple(np.empty((steps, n)) for _ in range(7))
+    compiled_plant = CompiledPlant(
+        model=fast.unpack(plant.robot.packed_model),
+        limits=np.asarray(plant.effort_limits, dtype=float),
+        bound=np.asarray(plant.velocity_bound, dtype=float), substeps=int(plant.substeps),
+        dt=float(plant.dt), disturbance=sequence, disturbed=disturbance.kind != "none",
+        wrench=Wrench(np.ascontiguousarray(wrench.wrench, dtype=float), float(wrench.start),
+                      float(wrench.stop)))
+    compiled_controller = CompiledController(
+        model=fast.unpack(controller.robot.packed_model),
+        law=CTC if controller.law == "ctc" else PDG, gravity=bool(controller.gravity),
+        kp=np.asarray(controller.kp, dtype=float), kv=np.asarray(controller.kv, dtype=float),
+        limits=np.asarray(controller.effort_limits, dtype=float), trajectory=traj,
+        knows_wrench=bool(controller_knows_wrench and wrench.active))
+    rows = Rows(*(np.empty((steps, n)) for _ in Rows._fields))
     q = np.array(plant.q, dtype=float)
     qd = np.array(plant.qd, dtype=float)
-    done, status, joint, q_bad, qd_bad = _loop(
-        fast.unpack(plant.robot.packed_model), np.asarray(plant.effort_limits, dtype=float),
-        np.asarray(plant.velocity_bound, dtype=float), int(plant.substeps), float(plant.dt),
-        times, sequence, disturbance.kind != "none", plant_wrench,
-        fast.unpack(controller.robot.packed_model), CTC if controller.law == "ctc" else PDG,
-        bool(controller.gravity), np.asarray(controller.kp, dtype=float),
-        np.asarray(controller.kv, dtype=float), np.asarray(controller.effort_limits, dtype=float),
-        traj, bool(controller_knows_wrench and wrench.active), int(command_delay),
-        hold == "continuous", q, qd, rows)
+    outcome = _loop(compiled_plant, compiled_controller, int(command_delay), hold == "continuous",
+                    times, q, qd, rows)
+    done, status, joint = outcome.steps, outcome.status, outcome.joint
     disturbance.torques(times[:done])  # the draws the run used, as the Python loop makes them
     names = plant.robot.joint_names
     if status == _BAD_COMMAND:
         raise ValueError(f"command[{joint}] ({names[joint]}): expected a finite torque, "
-                         f"got {float(q_bad)!r}")
+                         f"got {float(outcome.q)!r}")
     divergence = None
     if status != _OK:
         t_end = seconds(step_time_ns(done, plant.rate_hz))
         if status == _NOT_FINITE:
-            reason = (f"state is not finite (q = {float(q_bad)!r} rad, qd = {float(qd_bad)!r} "
-                      f"rad/s)")
+            reason = (f"state is not finite (q = {float(outcome.q)!r} rad, "
+                      f"qd = {float(outcome.qd)!r} rad/s)")
         else:
-            reason = (f"velocity {qd_bad:.6g} rad/s exceeds the divergence bound "
+            reason = (f"velocity {outcome.qd:.6g} rad/s exceeds the divergence bound "
                       f"{plant.velocity_bound[joint]:.6g} rad/s")
         divergence = PlantDivergence(t_end, names[joint], reason)
-    return (times[:done], tuple(row[:done] for row in rows), q, qd, divergence)
+    return (times[:done], Rows(*(row[:done] for row in rows)), q, qd, divergence)
 
 
 @njit(cache=True)
@@ -339,9 +436,9 @@ def flange_errors(params, q, q_d):
     orientation = np.empty(count)
     r = np.empty((3, 3))  # R_d^T R
     for k in range(count):
-        fast._link_rotations_trig(model[0], model[9], q[k], rot, pos)
+        fast._link_rotations_trig(model.dh, model.trig, q[k], rot, pos)
         fast._frames_into(rot, pos, actual)
-        fast._link_rotations_trig(model[0], model[9], q_d[k], rot, pos)
+        fast._link_rotations_trig(model.dh, model.trig, q_d[k], rot, pos)
         fast._frames_into(rot, pos, wanted)
         pose, desired = actual[n], wanted[n]
         dx = desired[0, 3] - pose[0, 3]
