@@ -1,12 +1,15 @@
 """Speed of the in-process loop and of sweeps, each against a peer measured in the same run.
 
     .venv/bin/python -m pip install -e '.[bench]'     (pin, mujoco)
-    .venv/bin/python bench/sweep.py [--seconds S] [--runs N] [--skip-sweep]
+    .venv/bin/python bench/sweep.py [--seconds S] [--runs N] [--skip-sweep] [--skip-ab]
 
 1. Steps/s of one pick-and-place run, CTC + RK4 at 1 kHz, on one core: the compiled loop
    (``run_closed_loop``'s default engine), the Python reference loop (engine="python"), and
    MuJoCo on the same arm (the URDF of ``robot_urdf``, rotor inertia as
    armature, RK4 at 1 ms, PD + bias torque computed in Python each step).
+1b. The named Model and Data against the positional tuples of the commit before them
+   (``bench/fast_named.py``: both compiled in this run, the same bits checked, the two loops
+   alternated on the same run; new / old >= 0.97 wanted).
 2. Forward dynamics per call: ours inside the compiled loop (``fast.forward_dynamics_into``),
    ours from Python (``Robot.forward_dynamics``), Pinocchio's ``aba`` from Python.
 3. Sweep runs/s: serially and on a LocalCluster of 2 worker processes, the best of 3 sweeps
@@ -26,6 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import fast_named  # noqa: E402
 from arm_model import Robot, fast  # noqa: E402
 from arm_motion.inproc import run_closed_loop  # noqa: E402
 
@@ -117,6 +121,13 @@ def bench_loop(args) -> None:
     print(f"   targets: >= 100,000 steps/s (stage 2: 150,000): "
           f"{'met' if compiled >= 100_000 else 'missed'} / "
           f"{'met' if compiled >= 150_000 else 'missed'}   ({load()})")
+
+
+def bench_named(args) -> None:
+    print(f"1b. named model and data (this tree) against the positional tuples of "
+          f"{args.ab_base}, in this run")
+    fast_named.run(args.ab_base, rounds=10, repeat=args.repeat, seconds=args.seconds,
+                   indent="   ")
 
 
 def bench_forward_dynamics(args) -> None:
@@ -308,10 +319,16 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=64, help="runs of the sweep bench")
     parser.add_argument("--skip-sweep", action="store_true", help="only parts 1 and 2")
     parser.add_argument("--only-sweep", action="store_true", help="only part 3")
+    parser.add_argument("--skip-ab", action="store_true", help="without part 1b")
+    parser.add_argument("--ab-base", default=fast_named.BASE,
+                        help=f"part 1b's old code: a commit with the positional tuples "
+                             f"(default {fast_named.BASE})")
     args = parser.parse_args()
     print(f"cores: {os.cpu_count()}, {load()}")
     if not args.only_sweep:
         bench_loop(args)
+        if not args.skip_ab:
+            bench_named(args)
         bench_forward_dynamics(args)
     if not args.skip_sweep:
         bench_sweep(args)
