@@ -13,7 +13,10 @@ against the positional tuples they replaced, in one process: the base commit's `
    ``rounds`` times (the order swapped every round, so that a drift of the machine's load
    favours neither); each round keeps the best of ``repeat`` runs of each. Printed: steps/s of
    each (best of all rounds), new / old of those bests and the median and range of the rounds'
-   ratios. Target: new / old >= 0.97.
+   ratios. Target: new / old >= 0.97. Both loops are loaded alike: the new one from a copy of
+   this tree's arm_sim/compiled.py. Then the control: that copy against this tree's
+   arm_sim.compiled, the same code compiled twice, by the same alternation; how far its ratio
+   is from 1 is what this A/B cannot resolve.
 """
 from __future__ import annotations
 
@@ -47,35 +50,43 @@ def _git(*args: str) -> str:
                           text=True).stdout
 
 
+def _load(name: str, source: str, folder: str):
+    """``source`` as the module ``name``, its file kept in ~/.cache/arm_motion/``folder``/
+    (rewritten only when it changed, so numba's cache beside it is reused)."""
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    path = cache / "arm_motion" / folder / f"{name}.py"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.is_file() or path.read_text() != source:
+        path.write_text(source)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # before it runs: a compiled module imports its fast one
+    spec.loader.exec_module(module)
+    return module
+
+
 def load_base(commit: str = BASE):
     """(fast, compiled) modules of ``commit``'s arm_model/fast.py and arm_sim/compiled.py, the
-    second calling the first. Their files are kept in ~/.cache/arm_motion/ (written only when
-    missing, so numba's cache beside them is reused: the first load compiles, ~25 s)."""
+    second calling the first (the first load compiles them, ~25 s)."""
     sha = _git("rev-parse", "--verify", f"{commit}^{{commit}}").strip()
-    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    folder = cache / "arm_motion" / f"bench-base-{sha[:12]}"
-    folder.mkdir(parents=True, exist_ok=True)
     fast_name, compiled_name = f"base_fast_{sha[:12]}", f"base_compiled_{sha[:12]}"
     compiled_source = _git("show", f"{sha}:arm_sim/compiled.py")
     if compiled_source.count(_IMPORT) != 1:
         raise SystemExit(f"{commit}: arm_sim/compiled.py does not import fast as expected "
                          f"({_IMPORT.strip()!r})")
-    sources = {fast_name: _git("show", f"{sha}:arm_model/fast.py"),
-               compiled_name: compiled_source.replace(
-                   _IMPORT, f"import {fast_name} as fast\nfrom arm_model import jitcache\n")}
-    modules = []
-    for name, source in sources.items():
-        path = folder / f"{name}.py"
-        if not path.is_file() or path.read_text() != source:
-            path.write_text(source)
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module  # before it runs: the compiled module imports the fast one
-        spec.loader.exec_module(module)
-        modules.append(module)
-    old_fast, old_compiled = modules
-    assert old_compiled.fast is old_fast and not hasattr(old_fast, "Model")
+    folder = f"bench-base-{sha[:12]}"
+    old_fast = _load(fast_name, _git("show", f"{sha}:arm_model/fast.py"), folder)
+    old_compiled = _load(compiled_name, compiled_source.replace(
+        _IMPORT, f"import {fast_name} as fast\nfrom arm_model import jitcache\n"), folder)
+    assert old_compiled.fast is old_fast
     return old_fast, old_compiled
+
+
+def load_copy():
+    """This tree's arm_sim/compiled.py (calling this tree's fast.py) as a module of its own,
+    compiled and loaded as the base's is, so that neither loop of the A/B is favoured by
+    being the package's own, loaded first."""
+    return _load("copy_compiled", Path(compiled.__file__).read_text(), "bench-copy")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -203,9 +214,9 @@ def loop_bits(old_compiled, cases) -> list[tuple[str, int, int, bool]]:
 # 2. Speed
 
 
-def ab(old_compiled, make, steps: int, rounds: int, repeat: int):
-    """Steps/s of old and new run_loop on the run ``make()`` sets up, alternated: returns
-    (best old, best new, each round's new / old)."""
+def ab(old, new, make, steps: int, rounds: int, repeat: int):
+    """Steps/s of the ``old`` and ``new`` modules' run_loop on the run ``make()`` sets up,
+    alternated: returns (best old, best new, each round's new / old)."""
     def best(module) -> float:
         fastest = np.inf
         for _ in range(repeat):
@@ -215,18 +226,17 @@ def ab(old_compiled, make, steps: int, rounds: int, repeat: int):
             fastest = min(fastest, time.perf_counter() - start)
         return steps / fastest
 
-    for module in (old_compiled, compiled):
+    for module in (old, new):
         module.run_loop(*make(), 10)  # compile, or load the cache
-    olds, news, ratios = [], [], []
+    olds, news = [], []
     for round_ in range(rounds):
         if round_ % 2 == 0:
-            old, new = best(old_compiled), best(compiled)
+            olds.append(best(old))
+            news.append(best(new))
         else:
-            new, old = best(compiled), best(old_compiled)
-        olds.append(old)
-        news.append(new)
-        ratios.append(new / old)
-    return max(olds), max(news), ratios
+            news.append(best(new))
+            olds.append(best(old))
+    return max(olds), max(news), [b / a for a, b in zip(olds, news)]
 
 
 def load() -> str:
@@ -238,6 +248,7 @@ def run(base: str = BASE, rounds: int = 10, repeat: int = 5, seconds: float = 5.
     """Both parts, printed; True when the bits are equal and new / old >= 0.97."""
     start = time.perf_counter()
     old_fast, old_compiled = load_base(base)
+    new_compiled = load_copy()
     robot = Robot.default()
     scenario, plan = pick_place(robot)
     cases = loop_cases(robot, scenario, plan)
@@ -251,17 +262,22 @@ def run(base: str = BASE, rounds: int = 10, repeat: int = 5, seconds: float = 5.
               f"{'' if same_divergence else '; the divergences DIFFER'}")
     differ += sum(item[1] for item in loops)
     same = differ == 0 and all(item[3] for item in loops)
-    print(f"{indent}   (compiling or loading both took {time.perf_counter() - start:.0f} s)")
+    print(f"{indent}   (the checks took {time.perf_counter() - start:.0f} s, compilation included)")
     make, _, _ = cases["pick-and-place, CTC (the speed run)"]
     steps = int(round(seconds * 1000.0))
     print(f"{indent}speed, pick-and-place CTC + RK4 at 1 kHz, {steps} steps, {rounds} rounds "
           f"alternated, best of {repeat} runs each ({load()})")
-    old, new, ratios = ab(old_compiled, make, steps, rounds, repeat)
+    old, new, ratios = ab(old_compiled, new_compiled, make, steps, rounds, repeat)
     ratio = new / old
     print(f"{indent}   old (positional) {old:10,.0f} steps/s")
     print(f"{indent}   new (named)      {new:10,.0f} steps/s   new / old = {ratio:.3f} "
           f"(target >= 0.97: {'met' if ratio >= 0.97 else 'missed'}); per round: median "
-          f"{statistics.median(ratios):.3f}, {min(ratios):.3f} .. {max(ratios):.3f}   ({load()})")
+          f"{statistics.median(ratios):.3f}, {min(ratios):.3f} .. {max(ratios):.3f}")
+    copied, again, control = ab(new_compiled, compiled, make, steps, rounds, repeat)
+    print(f"{indent}   control, the new code twice (this tree's arm_sim.compiled against that "
+          f"copy): {again / copied:.3f}; per round: median {statistics.median(control):.3f}, "
+          f"{min(control):.3f} .. {max(control):.3f}: this far from 1 with no change of code   "
+          f"({load()})")
     return same and ratio >= 0.97
 
 
