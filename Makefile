@@ -20,8 +20,9 @@ $(STAMP): setup.py package.xml requirements-ros.txt
 	$(PY) -m pip install --quiet -e '.[test]'
 	@if [ -z "$$ROS_DISTRO" ]; then $(PY) -m pip install --quiet -r requirements-ros.txt; \
 	else echo "ROS_DISTRO=$$ROS_DISTRO: using the system rclpy"; fi
-	@# numba compiles the nodes' kernels once here (~40 s), not in four processes at a first run
-	$(PY) -m arm_sim.warmup
+	@# numba compiles the suite's kernels once here (the nodes' and the in-process loop's,
+	@# about a minute), not in four processes at a first run
+	$(PY) -m arm_loop.warmup
 	@touch $@
 
 # The paper's comparison over DDS in lockstep: tables on stdout, report and plots in runs/compare/

@@ -9,7 +9,8 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["arm_model*", "arm_planner*", "arm_control*", "arm_sim*",
-                                    "arm_loop*", "arm_sweep*", "arm_ros*", "arm_motion*"]),
+                                    "arm_loop*", "arm_bag*", "arm_report*", "arm_sweep*",
+                                    "arm_ros*", "arm_motion*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -35,7 +36,7 @@ setup(
             "simulator = arm_sim.node:main",
             "controller = arm_control.node:main",
             "planner = arm_planner.node:main",
-            "recorder = arm_motion.recorder:main",
+            "recorder = arm_bag.node:main",
             "arm-motion = arm_motion.cli:main",
         ],
     },

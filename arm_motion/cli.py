@@ -15,6 +15,7 @@ import numpy as np
 
 from arm_loop.settings import HOLDS
 from arm_motion import orchestrator
+from arm_ros.params import yaml_text
 
 
 def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +25,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(f"--{name.replace('_', '-')}", default=None,
                             choices=param.choices or None,
                             help=f"{help}; sets {node}.{key} (default: the parameter file's, "
-                                 f"else {orchestrator.yaml_text(param.default)})", **kwargs)
+                                 f"else {yaml_text(param.default)})", **kwargs)
     flag("scenario", "scenario name in config/scenarios/ or a YAML file")
     flag("controller", "control law: computed torque (ctc) or PD plus gravity (pdg)")
     flag("spline", "cubic spline end conditions (clamped: at rest at both ends)")
@@ -191,7 +192,7 @@ def _cmd_view(args) -> int:
     from arm_motion import view
     if args.live and args.run_dir:
         raise ValueError("view: give a RUN_DIR or --live, not both")
-    from arm_motion.bag import BagError
+    from arm_bag import BagError
     mode = "live" if args.live else "replay" if args.run_dir else "model"
     try:
         return view.serve(mode, run_dir=args.run_dir, robot_file=args.robot, host=args.host,

@@ -88,7 +88,7 @@ def tables(metrics: dict, continuous: dict | None = None) -> str:
 def _plot(bag: Path, run_dir: Path, title: str, robot_file: str) -> dict:
     """Plots of one recorded run (in a worker process, beside the next run)."""
     from arm_model import Robot
-    from arm_motion.plots import plots_from_bag
+    from arm_report.plots import plots_from_bag
     return plots_from_bag(bag, Robot.from_yaml(robot_file), run_dir, title)
 
 

@@ -27,7 +27,7 @@ from arm_motion.processes import (NodeProcess, command, fresh_domain_id, ros_env
                                   share_one_cpu)
 from arm_motion.schemas import SCHEMAS
 from arm_ros import contract
-from arm_ros.params import ParameterError, by_name, check_all, defaults, yaml_text
+from arm_ros.params import ParameterError, by_name, check_all, defaults
 
 TRANSPORTS = ("dds", "inproc")
 RECORDER = contract.RECORDER
@@ -105,7 +105,7 @@ class RunOptions:
 @dataclass
 class RunResult:
     """out_dir: what the run wrote; metrics: metrics.json; tracking: the states and the
-    reference per step (``arm_motion.bag.Tracking``: from the bag over DDS, from the loop in
+    reference per step (``arm_bag.Tracking``: from the bag over DDS, from the loop in
     process); bag: the bag directory (DDS); plots: name -> PNG path."""
 
     out_dir: Path
@@ -311,11 +311,16 @@ def run(options: RunOptions) -> RunResult:
 
 
 def _run_inproc(prepared: Prepared):
+    from arm_bag import Tracking
     from arm_loop.run import run_closed_loop
-    from arm_motion.bag import Tracking
+    from arm_loop.warmup import LOOP
+    from arm_model.warmup import announce
 
-    result = run_closed_loop(prepared.settings, prepared.plan.trajectory,
-                             trajectory_start=prepared.parameters[contract.PLANNER]["start_delay"])
+    say = (lambda text: print(f"arm-motion: {text}", file=sys.stderr, flush=True))
+    with announce(say, LOOP, "the in-process closed loop"):
+        result = run_closed_loop(prepared.settings, prepared.plan.trajectory,
+                                 trajectory_start=prepared.parameters[contract.PLANNER][
+                                     "start_delay"])
     if result.divergence is not None:
         raise RunError(f"the plant diverged: {result.divergence}")
     # as /joint_states reports it: the torque applied over the period that just ended
@@ -468,8 +473,8 @@ def _shutdown(started: dict) -> str:
 
 
 def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResult:
-    from arm_motion.bag import join_tracking, planned_positions, read_bag
-    from arm_motion.metrics import compute_metrics
+    from arm_bag import join_tracking, planned_positions, read_bag
+    from arm_report.metrics import compute_metrics
 
     if bag is not None:
         recorded = read_bag(bag)
@@ -487,7 +492,7 @@ def _report(prepared: Prepared, tracking, planned, bag: Path | None) -> RunResul
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     plots = {}
     if options.plots:
-        from arm_motion.plots import plot_run
+        from arm_report.plots import plot_run
         title = (f"{prepared.scenario.name} {prepared.value('controller').upper()} "
                  f"({prepared.value('spline')})")
         plots = plot_run(tracking, prepared.plant_robot, out, planned, title)

@@ -22,7 +22,7 @@ EXECUTABLES = {
     "simulator": "arm_sim.node",
     "controller": "arm_control.node",
     "planner": "arm_planner.node",
-    "recorder": "arm_motion.recorder",
+    "recorder": "arm_bag.node",
 }
 
 

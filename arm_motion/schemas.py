@@ -8,7 +8,7 @@ import sys
 import textwrap
 
 from arm_loop.settings import NODE_SCHEMAS
-from arm_motion.recorder_parameters import SCHEMA as RECORDER
+from arm_bag.parameters import SCHEMA as RECORDER
 from arm_ros import contract
 from arm_ros.params import Schema, markdown_table, yaml_text
 

@@ -33,50 +33,17 @@ from pathlib import Path
 import numpy as np
 
 from arm_model import IKError, Robot
+from arm_report.look import (AXIS_COLOUR, BASE_BALL_M, BASE_COLOUR, FLANGE_BALL_M,  # noqa: F401
+                              FLANGE_COLOUR, PLANNED_COLOUR, TRACE_COLOUR, Camera,
+                              default_camera, reach)
 from arm_model.urdf import link_names, robot_urdf
 from arm_ros import contract
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
-# Colours (RGB 0..255). The base and flange balls are the picture's landmarks: the browser
-# test finds them by colour, so keep them apart from the links' orange and the axes' colours.
-BASE_COLOUR = (0, 200, 220)       # cyan ball at base_link's origin
-FLANGE_COLOUR = (220, 0, 220)     # magenta ball at tool0's origin
-PLANNED_COLOUR = (40, 160, 60)
-TRACE_COLOUR = (30, 90, 220)
-AXIS_COLOUR = (60, 60, 60)
-BASE_BALL_M = 0.07
-FLANGE_BALL_M = 0.05
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 _MAX_TRACE_POINTS = 600
 _FRAME_PERIOD_S = 1.0 / 30.0  # playback and live redraws
-
-
-@dataclass(frozen=True)
-class Camera:
-    """Where the page's camera starts: position and look_at (3,) m, base frame, +z up;
-    fov: vertical field of view, rad (as three.js and viser take it)."""
-
-    position: tuple[float, float, float]
-    look_at: tuple[float, float, float]
-    fov: float = math.radians(50.0)
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-
-
-def default_camera(robot: Robot) -> Camera:
-    """A three-quarter view of the whole workspace: from the (+x, -y, +z) side, looking at the
-    base, far enough back for the arm at full reach."""
-    target = (0.0, 0.0, 0.0)
-    distance = 1.9 * reach(robot)
-    direction = np.array([1.0, -1.2, 0.55])
-    direction /= np.linalg.norm(direction)
-    position = tuple(float(x) for x in np.array(target) + distance * direction)
-    return Camera(position=position, look_at=target)
-
-
-def reach(robot: Robot) -> float:
-    """An upper bound of the flange's distance from the base origin, m."""
-    return float(np.sum(np.abs(robot.dh[:, 0])) + np.sum(np.abs(robot.dh[:, 2])))
 
 
 def _load_urdf(text: str):
@@ -209,7 +176,7 @@ def run_robot(run_dir: Path) -> Robot:
 def load_recording(run_dir: str | Path) -> Recording:
     """A run directory (or its bag directory) -> what the replay shows; BagError / ValueError
     naming what is missing."""
-    from arm_motion.bag import BagError, join_tracking, planned_positions, read_bag
+    from arm_bag import BagError, join_tracking, planned_positions, read_bag
 
     run_dir = Path(run_dir)
     bag_dir = run_dir / "bag" if (run_dir / "bag").is_dir() else run_dir

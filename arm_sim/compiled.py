@@ -433,7 +433,7 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
 @njit(cache=True)
 def flange_errors(params, q, q_d):
     """Per sample, |p_d - p| (N,) m and the angle of R_d^T R (N,) rad of the flange (DH frame
-    n, base frame): the compiled twin of ``arm_motion.metrics.cartesian_errors``.
+    n, base frame): the compiled twin of ``arm_report.metrics.cartesian_errors``.
     params: ``fast.pack`` of the model; q, q_d: (N, n) rad."""
     count, n = q.shape
     model = fast.unpack(params)

@@ -155,7 +155,7 @@ def simulate(item: Run):
 def run_one(item: Run) -> dict:
     """One run as one row (see the module docstring). Never raises: a failure is the row's
     ``error``, with NaN metrics."""
-    from arm_motion.metrics import compute_metrics
+    from arm_report.metrics import compute_metrics
     from arm_sim.compiled import flange_errors
     row = {"run_key": item.key, "steps": 0, "wall_s": 0.0, "diverged": False,
            "diverged_at_s": math.nan, "error": ""}

@@ -143,7 +143,7 @@ arm_recorder:
     #   directory
     output: ""
     # the bag file is flushed this often: a SIGKILL loses at most the last period's messages
-    #   (python -m arm_motion.bag recover rebuilds the bag); [s]; (0, inf]
+    #   (python -m arm_bag recover rebuilds the bag); [s]; (0, inf]
     flush_period: 0.5
     # the plant's robot YAML, whose URDF joints /tf carries; '' = config/robot.yaml
     robot_description_file: ""

@@ -10,14 +10,16 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 CORES = ("arm_model", "arm_planner", "arm_control", "arm_sim")
-PACKAGES = (*CORES, "arm_ros", "arm_loop", "arm_motion")
+# the loop in one process; the bag (its reading, writing, recovery, /tf and the recorder node);
+# the report of a run (metrics, plots, the look shared with the viewer); the sweep
+PACKAGES = (*CORES, "arm_ros", "arm_loop", "arm_bag", "arm_report", "arm_sweep", "arm_motion")
 ROS_MODULES = ("rclpy", "rcl_interfaces", "sensor_msgs", "std_msgs", "trajectory_msgs",
                "rosgraph_msgs", "nav_msgs", "geometry_msgs", "builtin_interfaces", "tf2_msgs")
 # the only files that may import rclpy or message packages: the node adapters, the recorder
 # and the ROS plumbing package, but for its ROS-free modules (used by the bag reader, the
 # orchestrator and the schemas without rclpy)
 ROS_FILES = {"arm_sim/node.py", "arm_control/node.py", "arm_planner/node.py",
-             "arm_motion/recorder.py"}
+             "arm_bag/node.py"}
 ROS_FREE_PLUMBING = {"arm_ros/__init__.py", "arm_ros/contract.py", "arm_ros/params.py",
                      "arm_ros/transport.py"}
 
@@ -54,7 +56,10 @@ def test_import_rules(package):
         "arm_sim": {"arm_model", "arm_ros", "arm_planner", "arm_control"},
         # the in-process runner and the one settings value of a run: both cores' schemas
         "arm_loop": {*CORES, "arm_ros"},
-        "arm_motion": {*CORES, "arm_ros", "arm_loop"},
+        "arm_bag": {"arm_model", "arm_ros"},
+        "arm_report": {"arm_model", "arm_bag"},
+        "arm_sweep": {*CORES, "arm_ros", "arm_loop", "arm_report"},
+        "arm_motion": {*CORES, "arm_ros", "arm_loop", "arm_bag", "arm_report", "arm_sweep"},
     }[package]
     for path in _files(package):
         rel = path.relative_to(ROOT).as_posix()
@@ -70,14 +75,15 @@ def test_import_rules(package):
 
 
 def test_nothing_depends_on_the_orchestration_package():
-    for path in [p for package in (*CORES, "arm_ros", "arm_loop") for p in _files(package)] + [
+    for path in [p for package in PACKAGES if package != "arm_motion"
+                 for p in _files(package)] + [
             ROOT / "launch" / "arm.launch.py"]:
         assert "arm_motion" not in {_top(x) for x in _imports(path)}, path
 
 
 def test_the_parameter_schemas_and_the_contract_import_no_ros():
     for rel in [f"{p}/parameters.py" for p in ("arm_control", "arm_planner", "arm_sim")] + [
-            "arm_motion/recorder_parameters.py"] + sorted(ROS_FREE_PLUMBING):
+            "arm_bag/parameters.py"] + sorted(ROS_FREE_PLUMBING):
         imports = {_top(x) for x in _imports(ROOT / rel)} & set(ROS_MODULES)
         suite = {_top(x) for x in _imports(ROOT / rel)} & {"arm_ros"}
         assert not imports, rel

@@ -12,7 +12,7 @@ import yaml
 
 from nodeprobe import START_TIMEOUT, JointState, stamp_ns
 
-from arm_motion.bag import BagError, read_bag, recover_bag
+from arm_bag import BagError, read_bag, recover_bag
 from arm_ros import contract
 
 MS = 1_000_000

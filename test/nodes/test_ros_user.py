@@ -347,7 +347,7 @@ def test_live_tf_is_said_off_where_tf2_msgs_is_missing_and_equals_fkine_where_it
                                 log_text(simulator), 5.0), simulator.log_tail()
         assert log_text(simulator).count("publish_tf:") == 1
     else:  # a ROS 2 install: base_link -> tool0 composed from the live /tf is fkine(q)
-        from arm_motion.tf import matrix
+        from arm_bag.tf import matrix
         msg = transforms[-1]
         pose = np.eye(4)
         for item in msg.transforms:  # in URDF order, base_link first

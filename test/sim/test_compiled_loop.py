@@ -12,7 +12,7 @@ from arm_control.reference import JointTrajectory
 from arm_model import Robot, config_file, fast
 from arm_model.description import read_yaml
 from arm_loop import ControllerSettings, LoopSettings, PlantSettings, run_closed_loop
-from arm_motion.metrics import cartesian_errors
+from arm_report.metrics import cartesian_errors
 from arm_sim import compiled
 from arm_sim.disturbance import Disturbance
 from arm_sim.plant import PlantDivergence, seconds, step_time_ns

@@ -13,7 +13,7 @@ from rosbags.interfaces import QosReliability
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from arm_motion.bag import (SUITE_TOPICS, BagError, BagWriter, join_tracking, read_bag,
+from arm_bag import (SUITE_TOPICS, BagError, BagWriter, join_tracking, read_bag,
                             recover_bag)
 from arm_ros import contract
 
@@ -171,7 +171,7 @@ def test_a_file_that_is_not_mcap_is_refused(tmp_path):
 
 
 def test_recover_from_the_shell(tmp_path, capsys):
-    from arm_motion.bag import main
+    from arm_bag.recover import main
     writer = BagWriter(tmp_path / "bag", {TOPIC: SUITE_TOPICS[TOPIC]})
     writer.write(TOPIC, 1, _string(1))
     writer.flush()  # never closed
@@ -190,7 +190,7 @@ def test_a_killed_writer_process_loses_only_what_it_had_not_flushed(tmp_path):
     script = textwrap.dedent(f"""
         import os, signal
         from rosbags.typesys import Stores, get_typestore
-        from arm_motion.bag import SUITE_TOPICS, BagWriter
+        from arm_bag import SUITE_TOPICS, BagWriter
         ts = get_typestore(Stores.ROS2_JAZZY)
         w = BagWriter({str(bag)!r}, {{{topic!r}: SUITE_TOPICS[{topic!r}]}})
         clock = ts.types["rosgraph_msgs/msg/Clock"]

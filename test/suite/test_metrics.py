@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from arm_motion.bag import BagError, BagWriter, SUITE_TOPICS
-from arm_motion.metrics import compute_metrics, metrics_from_bag, rotation_angle
+from arm_bag import BagError, BagWriter, SUITE_TOPICS
+from arm_report.metrics import compute_metrics, metrics_from_bag, rotation_angle
 from arm_ros import contract
 
 

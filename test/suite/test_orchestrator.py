@@ -9,8 +9,8 @@ import yaml
 
 from arm_model import config_file
 from arm_motion import orchestrator
-from arm_motion.bag import read_bag
-from arm_motion.metrics import metrics_from_bag
+from arm_bag import read_bag
+from arm_report.metrics import metrics_from_bag
 from arm_ros import contract
 
 STEP_DEG = [30, -45, 60, 20, 45, -30]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from arm_motion.bag import SUITE_TOPICS, BagWriter, Tracking
-from arm_motion.plots import (PLOT_FILES, end_effector_figure, euler_rpy, euler_zyz,
+from arm_bag import SUITE_TOPICS, BagWriter, Tracking
+from arm_report.plots import (PLOT_FILES, end_effector_figure, euler_rpy, euler_zyz,
                               frame_indices, joint_tracking_figure, orientation_angles,
                               plots_from_bag, reference_figure, save, tracking_error_figure)
 from arm_ros import contract

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from arm_motion.bag import SUITE_TOPICS, BagError, read_bag, recover_bag
+from arm_bag import SUITE_TOPICS, BagError, read_bag, recover_bag
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -194,7 +194,7 @@ def test_recorder_writes_every_topic_exactly(launch, ros_context, tmp_path):
     assert np.all(np.diff(states.receive_time) >= 0.0)
     # /tf: one message per state, its stamp, base_link -> tool0 = fkine of its positions
     from arm_model import Robot
-    from arm_motion.tf import read_tf
+    from arm_bag.tf import read_tf
     robot = Robot.default()
     tf = read_tf(bag_path)
     assert [sample.stamp_ns for sample in tf] == list(states.stamp_ns)
@@ -348,7 +348,7 @@ def test_parameters_are_declared_with_descriptors_and_every_one_has_a_value(laun
                                                                           tmp_path):
     from rcl_interfaces.msg import ParameterType as T
     from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
-    from arm_motion.recorder_parameters import SCHEMA
+    from arm_bag.parameters import SCHEMA
     from arm_ros.params import defaults
     from arm_model import config_file
     # with the suite's parameter file, as the README's recipe starts the other nodes
@@ -391,7 +391,7 @@ def test_a_relative_robot_file_in_config_and_in_the_working_directory_is_config_
     import yaml
     from sensor_msgs.msg import JointState
     from arm_model import Robot, config_file
-    from arm_motion.tf import read_tf
+    from arm_bag.tf import read_tf
     name = "robot_friction.yaml"
     shipped = Robot.from_yaml(config_file(name))
     data = yaml.safe_load(config_file(name).read_text())

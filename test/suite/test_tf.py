@@ -5,7 +5,7 @@ import yaml
 
 from arm_model import Robot
 from arm_model.urdf import joint_transforms, link_names, robot_urdf
-from arm_motion.tf import TF_MESSAGE, TfEncoder, matrix, read_tf
+from arm_bag.tf import TF_MESSAGE, TfEncoder, matrix, read_tf
 from arm_ros import contract
 
 # What `ros2 topic info -v /tf` reports for robot_state_publisher's /tf on ROS 2 Jazzy
@@ -48,7 +48,7 @@ def test_joint_transforms_are_the_urdf_joints_and_compose_to_fkine(robot, rng):
 
 def test_tf_cdr_is_rosbags_jazzy_serialization_and_decodes_to_fkine(robot, rng):
     encoder = TfEncoder(robot)
-    typestore = encoder.typestore
+    typestore = encoder.store
     for k, q in enumerate(_configurations(robot, rng, 10)):
         stamp = 1_234_000_000 * k + 987_654_321
         data = encoder.cdr(q, stamp)
@@ -72,7 +72,7 @@ def test_a_runs_bag_has_tf_for_every_state_equal_to_fkine(tmp_path, monkeypatch,
     """arm-motion run's bag: each /joint_states sample has its /tf (same stamp, same bag time),
     base_link -> tool0 composed from it is fkine(q) to 1e-9, and the type hash is Jazzy's."""
     from arm_motion import orchestrator
-    from arm_motion.bag import read_bag
+    from arm_bag import read_bag
     monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     scenario = tmp_path / "short_step.yaml"

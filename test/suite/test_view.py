@@ -266,7 +266,7 @@ def _save(image: np.ndarray, path: Path) -> None:
 @pytest.mark.timeout(400)
 def test_replay_in_chromium_puts_the_arm_where_fkine_does(recorded_run, viewer, browser,
                                                           tmp_path):
-    from arm_motion.bag import join_tracking, read_bag
+    from arm_bag import join_tracking, read_bag
     from arm_motion.view import default_camera, run_robot
 
     robot = run_robot(recorded_run)

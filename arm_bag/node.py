@@ -1,18 +1,18 @@
 """Recorder node ``arm_recorder``: the suite's topics into a rosbag2 bag (MCAP, via ``rosbags``).
 
 A ``SuiteNode`` (``arm_ros.node``) like the other three: its parameters
-(``arm_motion.recorder_parameters``: topics, output, flush_period, robot_description_file) are
+(``arm_bag.parameters``: topics, output, flush_period, robot_description_file) are
 declared with full descriptors and checked at start; a bad one is one fatal line naming it and
 exit code 2. A topic outside the suite is given as ``name:type``, e.g.
 ``/tf:tf2_msgs/msg/TFMessage`` (recorded with reliable, volatile QoS); quote such items on the
 command line: ``-p 'topics:=["/joint_states", "/tf:tf2_msgs/msg/TFMessage"]'``. The bag file is
 flushed every ``flush_period``, so a SIGKILL loses at most the messages of the last period
-(rebuild the bag with ``python -m arm_motion.bag recover``).
+(rebuild the bag with ``python -m arm_bag recover``).
 
 Messages are taken serialized (raw CDR) and written as received, stamped with the node's clock
 (``use_sim_time`` as usual). ``/tf`` (in the default topics) is not subscribed to: for every
 ``/joint_states`` sample the recorder writes one ``tf2_msgs/msg/TFMessage`` itself, one
-transform per URDF joint of ``arm-motion urdf`` (``arm_motion.tf``) of the robot of
+transform per URDF joint of ``arm-motion urdf`` (``arm_bag.tf``) of the robot of
 ``robot_description_file``, stamped with the state's sim time and written with the state's bag
 timestamp, so that ``ros2 bag play`` gives RViz and Foxglove the arm with
 ``/robot_description``. A state whose joint names are not the robot's gets no /tf (said once in
@@ -32,8 +32,8 @@ from rclpy.serialization import deserialize_message
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from sensor_msgs.msg import JointState
 
-from arm_motion.bag import SUITE_TOPICS, BagError, BagWriter, check_topics
-from arm_motion.recorder_parameters import SCHEMA
+from arm_bag import SUITE_TOPICS, BagError, BagWriter, check_topics
+from arm_bag.parameters import SCHEMA
 from arm_ros import contract
 from arm_ros.node import EXIT_OK, StartupError, SuiteNode, entry_point, load_robot
 from arm_ros.qos import reader_qos
@@ -110,7 +110,7 @@ class RecorderNode(SuiteNode):
         robot = load_robot(v["robot_description_file"])  # checked even when /tf is not recorded
         self.tf = None
         if contract.TF.name in derived:
-            from arm_motion.tf import TfEncoder
+            from arm_bag.tf import TfEncoder
             self.tf = TfEncoder(robot)
         self._tf_index = {}  # joint names of a state -> their robot order (None: unusable)
         # the bag last: a bad parameter leaves no bag behind

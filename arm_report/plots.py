@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from arm_motion.bag import Tracking, join_tracking, planned_positions, read_bag
+from arm_bag import Tracking, join_tracking, planned_positions, read_bag
 
 _COLUMNS = 3
 _DPI = 100
@@ -244,19 +244,19 @@ class ArmSolids:
         import yourdfpy
 
         from arm_model.urdf import robot_urdf
-        from arm_motion import view
+        from arm_report import look
 
         self.urdf = yourdfpy.URDF.load(io.StringIO(urdf_text or robot_urdf(robot)),
                                        build_scene_graph=True, load_meshes=True)
-        self.camera = camera or view.default_camera(robot)
+        self.camera = camera or look.default_camera(robot)
         eye = np.asarray(self.camera.position, dtype=float) - np.asarray(self.camera.look_at)
         eye /= np.linalg.norm(eye)
         left = np.cross(eye, [0.0, 0.0, 1.0])  # seen from the camera, to the left
         light = eye + 0.7 * left / np.linalg.norm(left) + np.array([0.0, 0.0, 0.9])
         self.light = light / np.linalg.norm(light)  # from above, left of the camera
-        self.base_ball = trimesh.creation.icosphere(subdivisions=2, radius=view.BASE_BALL_M)
-        self.flange_ball = trimesh.creation.icosphere(subdivisions=2, radius=view.FLANGE_BALL_M)
-        self.ball_colours = (_rgb(view.BASE_COLOUR), _rgb(view.FLANGE_COLOUR))
+        self.base_ball = trimesh.creation.icosphere(subdivisions=2, radius=look.BASE_BALL_M)
+        self.flange_ball = trimesh.creation.icosphere(subdivisions=2, radius=look.FLANGE_BALL_M)
+        self.ball_colours = (_rgb(look.BASE_COLOUR), _rgb(look.FLANGE_COLOUR))
 
     def triangles(self, q) -> tuple[np.ndarray, np.ndarray]:
         """(F, 3, 3) m triangles in the base frame and their shaded RGB colours (F, 3) at q."""
@@ -297,7 +297,7 @@ def animate_arm(robot, t, q, path, planned=None, max_frames: int = 100,
     from matplotlib.animation import PillowWriter
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from arm_motion import view
+    from arm_report import look
 
     t = np.asarray(t, dtype=float)
     index = frame_indices(len(t), max_frames)
@@ -319,9 +319,9 @@ def animate_arm(robot, t, q, path, planned=None, max_frames: int = 100,
     ax.set_box_aspect((1.0, 1.0, 1.0))
     ax.set_axis_off()
     if planned is not None and len(planned):
-        ax.plot(planned[:, 0], planned[:, 1], planned[:, 2], color=_rgb(view.PLANNED_COLOUR),
+        ax.plot(planned[:, 0], planned[:, 1], planned[:, 2], color=_rgb(look.PLANNED_COLOUR),
                 lw=1.5, label="planned path")
-    (executed,) = ax.plot([], [], [], color=_rgb(view.TRACE_COLOUR), lw=1.5, label="executed")
+    (executed,) = ax.plot([], [], [], color=_rgb(look.TRACE_COLOUR), lw=1.5, label="executed")
     label = fig.suptitle("", y=0.98)
     ax.legend(loc="upper left", fontsize="small")
     arm = None

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_motion.bag import BagError, join_tracking, read_bag
+from arm_bag import BagError, join_tracking, read_bag
 
 
 def _as_matrix(x, name: str, shape: tuple[int, int]) -> np.ndarray:

@@ -16,14 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from arm_model.urdf import joint_transforms
+from arm_bag.types import typestore
 from arm_ros import contract
 
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
-
-
-def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def quaternion_xyzw(r: np.ndarray) -> np.ndarray:
@@ -56,7 +52,7 @@ class TfEncoder:
 
     def __init__(self, robot):
         self.robot = robot
-        self.typestore = _typestore()
+        self.store = typestore()
         at_zero = joint_transforms(robot, np.zeros(robot.n))
         self.frames = [(j.parent, j.child) for j in at_zero]
         self._translation = np.array([j.transform[:3, 3] for j in at_zero])
@@ -112,7 +108,7 @@ class TfEncoder:
 
     def message(self, q, stamp_ns: int):
         """The same TFMessage as a rosbags object (ROS 2 Jazzy type store)."""
-        types = self.typestore.types
+        types = self.store.types
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
         stamp = types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
         translation, quat = self.poses(q)
@@ -159,13 +155,13 @@ def read_tf(bag_path: str | Path, topic: str = contract.TF.name) -> list[TfSampl
     """Every message of ``topic`` (tf2_msgs/msg/TFMessage) in a bag, in bag order."""
     from rosbags.rosbag2 import Reader
 
-    typestore = _typestore()
+    store = typestore()
     out = []
     with Reader(Path(bag_path)) as reader:
         connections = [c for c in reader.connections if c.topic == topic]
         for _, receive_ns, data in (reader.messages(connections=connections)
                                     if connections else ()):
-            msg = typestore.deserialize_cdr(data, TF_MESSAGE)
+            msg = store.deserialize_cdr(data, TF_MESSAGE)
             stamps = {int(t.header.stamp.sec) * 1_000_000_000 + int(t.header.stamp.nanosec)
                       for t in msg.transforms}
             transforms = {}

@@ -14,7 +14,7 @@ SCHEMA = (
           "directory"),
     Param("flush_period", "float", 0.5,
           "the bag file is flushed this often: a SIGKILL loses at most the last period's "
-          "messages (python -m arm_motion.bag recover rebuilds the bag)", unit="s", low=0.0,
+          "messages (python -m arm_bag recover rebuilds the bag)", unit="s", low=0.0,
           low_open=True),
     Param("robot_description_file", "str", "",
           "the plant's robot YAML, whose URDF joints /tf carries; '' = config/robot.yaml"),
