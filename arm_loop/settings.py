@@ -80,6 +80,8 @@ def _side(name: str, schema: Schema, skip: set, doc: str):
                for p in schema if p.loop and p.name not in skip]
     cls = dataclasses.make_dataclass(name, fields, frozen=True, namespace={
         "__doc__": doc, "__post_init__": _check_side, "_schema": by_name(schema)})
+    # pickled by reference, as a class written here would be (a Dask task carries settings)
+    cls.__module__ = __name__
     return cls
 
 

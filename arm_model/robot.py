@@ -54,6 +54,12 @@ class Robot:
             self.gravity_vector)))
         setattr_(self, "_bodies", lagrange.bodies(self.joints))
 
+    def __reduce__(self):
+        """Pickled as its description and rebuilt: the derived arrays come back read-only,
+        the array type every compiled kernel was compiled (and cached) for, not as the
+        writable copies pickle would give (a new type: numba would compile again)."""
+        return (type(self), (self.name, self.gravity_vector, self.joints, self.source))
+
     # -- construction -------------------------------------------------------
     @classmethod
     def from_yaml(cls, path: str | Path) -> "Robot":

@@ -341,3 +341,17 @@ def test_a_spec_object_sweeps_as_its_file_does(tmp_path):
     sweeps.sweep(spec, tmp_path / "from-object", workers=0, progress=False)
     assert rows_of(tmp_path / "from-object") == rows_of(tmp_path / "from-file")
     assert sweeps.load_spec(tmp_path / "from-object" / "spec.yaml").runs() == spec.runs()
+
+
+def test_a_run_travels_to_a_worker_as_it_left():
+    """A run pickles with the standard pickle (its settings' classes by reference, as Dask's
+    own serialisation then does cheaply) and comes back equal, its robots' arrays read-only:
+    the array type the compiled kernels were compiled for (a writable copy is a new type,
+    and numba would compile the whole loop again on every worker)."""
+    import pickle
+    run = sweeps.build(sweeps.resolve({"scenario": "step", "law": "pdg", "duration": 0.1}))
+    again = pickle.loads(pickle.dumps(run))
+    assert again.key == run.key and again.settings.digest() == run.settings.digest()
+    for robot in (again.settings.plant.robot, again.settings.controller.robot):
+        assert not robot.packed_model.flags.writeable
+    assert sweeps.run_one(again)["rms_deg_joint1"] == sweeps.run_one(run)["rms_deg_joint1"]
