@@ -1,7 +1,8 @@
 """What a ROS user does with the nodes, over real DDS: dump, describe and set parameters, run a
 node alone, publish trajectories stamped as for joint_trajectory_controller, run the README's
 ``ros2 run ... --params-file config/gains.yaml`` recipe. Each test is one of the problems a
-user found (issue 10, B1-B8) and fails on the code before it was fixed.
+user found (issue 10, B1-B8; issue 18, items 1 and 5) and fails on the code before it was
+fixed.
 
 The parameter services are called as ``ros2 param dump/describe/set`` call them
 (list_parameters, get_parameters, describe_parameters, set_parameters).
@@ -356,3 +357,79 @@ def test_live_tf_is_said_off_where_tf2_msgs_is_missing_and_equals_fkine_where_it
         np.testing.assert_allclose(pose, robot.fkine(np.array(states[0].position)), atol=1e-9)
     simulator.signal(signal.SIGINT)
     assert_clean_exit(simulator)
+
+
+def _same_stamp(states, references, outputs):
+    """{stamp ns: (state, reference, output)} of the periods the probe saw on all three."""
+    by_state = {stamp_ns(m): m for m in states}
+    by_reference = {stamp_ns(m): m for m in references}
+    return {stamp_ns(m): (by_state[stamp_ns(m)], by_reference[stamp_ns(m)], m) for m in outputs
+            if stamp_ns(m) in by_state and stamp_ns(m) in by_reference}
+
+
+def _law_torque(robot, law, state, reference):
+    """The paper's law (eq. 42 or 44, gains of gains.yaml) for this state and reference."""
+    from arm_control.laws import computed_torque, pd_gravity
+    q, qd = np.array(state.position), np.array(state.velocity)
+    q_d, qd_d = np.array(reference.position), np.array(reference.velocity)
+    kp, kv = np.full(6, 900.0), np.full(6, 60.0)
+    if law == "ctc":
+        return computed_torque(robot, q, qd, q_d, qd_d, np.array(reference.effort), kp, kv)
+    return pd_gravity(robot, q, qd, q_d, qd_d, kp, kv)
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_i18_5_a_law_set_on_a_fresh_install_leaves_no_gap_in_the_commands(
+        launch, probe, robot, tmp_path, monkeypatch, mode):
+    # issue 18, item 5: `ros2 param set /arm_controller control_law pdg` after colcon build
+    # compiled PD+G's B(q) inside the parameter callback: no command for 5-8 s
+    stats = tmp_path / "stats.json"
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    references = probe.record(contract.REFERENCE.name, JointState)
+    outputs = probe.record(contract.OUTPUT.name, JointState)
+    # a moving reference, so that CTC's torque and PD+G's differ
+    probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED).publish(
+        probe.trajectory([4.0], [[0.3, -0.3, 0.3, 0.3, 0.3, 0.3]]))
+    simulator = launch("simulator", parameters={
+        "mode": mode, "initial_positions": [0.0] * 6, "stats_file": str(stats),
+        "startup_timeout": 120.0})  # the controller below compiles first
+    # the controller as after colcon build: numba's cache holds nothing (the simulator's is
+    # warm, as a fresh install's plant compile is not what this is about)
+    cache = tmp_path / "numba_cache"
+    cache.mkdir()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    controller = launch("controller", parameters={"loop_mode": mode, "control_law": "ctc"})
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    seen = (lambda: max((stamp_ns(m) for m in outputs), default=-1))
+    assert probe.spin_until(lambda: seen() > 500_000_000, 120.0), (controller.log_tail(),
+                                                                  simulator.log_tail())
+    before = seen()
+    result = ParameterService(probe, contract.CONTROLLER).set("control_law", T.PARAMETER_STRING,
+                                                             "pdg")
+    assert result.successful, result.reason
+    after = seen()
+    # 2 s of sim time more under PD+G
+    assert probe.spin_until(lambda: seen() > after + 2_000_000_000, 60.0), simulator.log_tail()
+    simulator.signal(signal.SIGINT)
+    assert_clean_exit(simulator)  # exit 0: it did not diverge
+    report = json.loads(stats.read_text())
+    # no period went without its answer: lockstep waited for none longer than command_timeout
+    # (0.5 s), realtime never held a command older than that
+    assert report["timeouts"] == 0 and report["stale"] == 0, (report, simulator.log_tail(30))
+    assert "diverged" not in log_text(simulator)
+    # the set took effect: CTC's torque before it, PD+G's after, recomputed from what the
+    # controller measured and referenced
+    periods = _same_stamp(states, references, outputs)
+    ctc = [s for s in periods if s < before]
+    pdg = [s for s in periods if s > after]
+    assert ctc and pdg, (len(ctc), len(pdg))
+    for stamps, law in ((ctc[-50:], "ctc"), (pdg[-50:], "pdg")):
+        for s in stamps:
+            state, reference, output = periods[s]
+            np.testing.assert_allclose(output.effort, _law_torque(robot, law, state, reference),
+                                       rtol=0, atol=1e-9, err_msg=f"{law} at {s} ns")
+    # numba really compiled into the empty cache: the controller's start was a cold one
+    assert list(cache.rglob("*.nbi")), "nothing compiled into NUMBA_CACHE_DIR"
+    controller.signal(signal.SIGINT)
+    assert_clean_exit(controller)
