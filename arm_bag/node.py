@@ -36,7 +36,7 @@ from arm_bag import SUITE_TOPICS, BagError, BagWriter, check_topics
 from arm_bag.parameters import SCHEMA
 from arm_ros import contract
 from arm_ros.node import EXIT_OK, StartupError, SuiteNode, entry_point, load_robot
-from arm_ros.qos import reader_qos
+from arm_ros.subscribe import subscribe
 
 NODE_NAME = contract.RECORDER
 # After SIGINT/SIGTERM, keep taking queued messages until none came for this long (bounded).
@@ -84,13 +84,6 @@ def _message_class(msgtype: str):
                            f"with {name} (is the package installed?)") from None
 
 
-def _qos(kind: str):
-    """KEEP_ALL: with KEEP_LAST a burst (a lockstep simulator runs faster than real time)
-    overflows the queue and the oldest messages are dropped unrecorded; with KEEP_ALL a reliable
-    publisher keeps them until taken."""
-    return reader_qos(contract.QOS_KINDS[kind], keep_all=True)
-
-
 class RecorderNode(SuiteNode):
     """Subscribes raw to each topic and appends every message to the bag (see the module
     docstring)."""
@@ -121,7 +114,12 @@ class RecorderNode(SuiteNode):
         for name, (_, kind) in subscribed.items():
             callback = (self._on_state if name == contract.JOINT_STATES.name and self.tf
                         else partial(self._on_message, name))
-            self.node.create_subscription(classes[name], name, callback, _qos(kind), raw=True)
+            # KEEP_ALL: with KEEP_LAST a burst (a lockstep simulator runs faster than real
+            # time) overflows the queue and the oldest messages are dropped unrecorded; with
+            # KEEP_ALL a reliable publisher keeps them until taken. The trajectory, written
+            # latched or volatile, is two subscriptions that record each sample once.
+            subscribe(self.node, classes[name], name, contract.QOS_KINDS[kind], callback,
+                      keep_all=True, raw=True)
         self.log.info(f"recording {len(topics)} topics to {self.bag.path} "
                       f"(flush every {v['flush_period']} s)")
 

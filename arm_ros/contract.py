@@ -22,7 +22,8 @@ class QosKind:
     """How a topic's samples travel.
 
     reliable: reliable (else best effort); latched: transient local durability (a late reader
-    still gets the last sample); writer_depth / reader_depth: KEEP_LAST history depths.
+    still gets the last sample); writer_depth / reader_depth: KEEP_LAST history depths;
+    any_writer (latched kinds): readers take volatile writers' samples too (see LATCHED_ANY).
     """
 
     name: str
@@ -30,6 +31,7 @@ class QosKind:
     latched: bool
     writer_depth: int
     reader_depth: int
+    any_writer: bool = False
 
 
 # stream: a reliable writer keeping only the last sample would drop what a slower reader (a
@@ -37,10 +39,19 @@ class QosKind:
 # 1 kHz; the loop partner reads only the newest sample.
 STREAM = QosKind("stream", reliable=True, latched=False, writer_depth=1000, reader_depth=1)
 LATCHED = QosKind("latched", reliable=True, latched=True, writer_depth=1, reader_depth=1)
+# latched_any: written as latched (a controller or recorder that starts after the planner still
+# gets its trajectory), but read from volatile writers too: joint_trajectory_controller reads
+# its topic with the default profile (reliable, volatile), so each of its clients (ros2 topic
+# pub, rqt_joint_trajectory_controller, scripts) publishes volatile, which a transient-local
+# reader does not match. A reader subscribes twice, transient local (the latched sample) and
+# volatile (every writer, no history), and takes a sample both deliver once: by its source
+# timestamp and publication sequence number (``arm_ros.subscribe``).
+LATCHED_ANY = QosKind("latched_any", reliable=True, latched=True, writer_depth=1,
+                      reader_depth=1, any_writer=True)
 # clock: best effort, depth 1, as rclcpp's ClockQoS and rclpy's time source
 CLOCK = QosKind("clock", reliable=False, latched=False, writer_depth=1, reader_depth=1)
 REQUEST = QosKind("request", reliable=True, latched=False, writer_depth=10, reader_depth=10)
-QOS_KINDS = {kind.name: kind for kind in (STREAM, LATCHED, CLOCK, REQUEST)}
+QOS_KINDS = {kind.name: kind for kind in (STREAM, LATCHED, LATCHED_ANY, CLOCK, REQUEST)}
 
 
 @dataclass(frozen=True)
@@ -79,10 +90,11 @@ COMMANDS = Topic(
     "/effort_controller/commands", "std_msgs/msg/Float64MultiArray", STREAM, CONTROLLER,
     (SIMULATOR, RECORDER), "N m, one torque per joint in the controller's `joints` order")
 TRAJECTORY = Topic(
-    "/arm_controller/joint_trajectory", "trajectory_msgs/msg/JointTrajectory", LATCHED, PLANNER,
-    (CONTROLLER, RECORDER),
+    "/arm_controller/joint_trajectory", "trajectory_msgs/msg/JointTrajectory", LATCHED_ANY,
+    PLANNER, (CONTROLLER, RECORDER),
     "positions, velocities, accelerations per knot; header.stamp = sim time of its time zero, "
-    "0 = start now (as joint_trajectory_controller)")
+    "0 = start now (as joint_trajectory_controller). Yours too, from a latched or a volatile "
+    "writer (`ros2 topic pub`, rqt_joint_trajectory_controller)")
 REFERENCE = Topic(
     "/arm_controller/controller_state/reference", "sensor_msgs/msg/JointState", STREAM,
     CONTROLLER, (RECORDER,),

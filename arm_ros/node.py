@@ -29,7 +29,8 @@ from arm_model.paths import ConfigFileNotFound, resolve_config_path
 from arm_ros.contract import Topic
 from arm_ros.transport import use_fastdds_profile
 from arm_ros.params import Param, ParameterError, Schema
-from arm_ros.qos import reader_qos, writer_qos
+from arm_ros.qos import writer_qos
+from arm_ros.subscribe import subscribe
 
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
 POLL = 0.05  # s: longest blocking wait, so a signal is noticed promptly
@@ -238,9 +239,10 @@ class SuiteNode:
         return self.node.create_publisher(message_type, topic.name, writer_qos(topic.qos))
 
     def subscription(self, topic: Topic, message_type, callback, **qos):
-        """A subscription to a contract topic with its reader QoS (``keep_all``, ``depth``)."""
-        return self.node.create_subscription(message_type, topic.name, callback,
-                                             reader_qos(topic.qos, **qos))
+        """A subscription to a contract topic with its reader QoS (``keep_all``, ``depth``).
+        A topic read from any writer (``arm_ros.subscribe``) gets two, each sample passed on
+        once; the volatile one, which matches every writer, is returned."""
+        return subscribe(self.node, message_type, topic.name, topic.qos, callback, **qos)[-1]
 
     def unmatched_readers(self, topic: str, names) -> list[str]:
         """The nodes of ``names`` that do not read ``topic`` yet: "name" matches a node of that

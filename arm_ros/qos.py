@@ -25,3 +25,16 @@ def reader_qos(kind: QosKind, keep_all: bool = False, depth: int | None = None) 
     if keep_all:
         return _profile(kind, depth or 1000, HistoryPolicy.KEEP_ALL)
     return _profile(kind, depth or kind.reader_depth)
+
+
+def reader_profiles(kind: QosKind, keep_all: bool = False,
+                    depth: int | None = None) -> tuple[QoSProfile, ...]:
+    """The profiles a reader of this kind subscribes with: ``reader_qos``'s, and for a kind
+    read from any writer (``any_writer``) first that one, transient local, then its volatile
+    twin, which matches volatile writers as well (and gets no history)."""
+    profile = reader_qos(kind, keep_all, depth)
+    if not kind.any_writer:
+        return (profile,)
+    twin = reader_qos(kind, keep_all, depth)
+    twin.durability = DurabilityPolicy.VOLATILE
+    return profile, twin

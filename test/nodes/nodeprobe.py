@@ -18,6 +18,9 @@ LATCHED = writer_qos(contract.LATCHED)
 # deep reader queues so the probe keeps what the writers send while it is busy
 RECORD = reader_qos(contract.STREAM, depth=4000)
 RELIABLE = reader_qos(contract.STREAM)
+# what `ros2 topic pub` offers by default, as every joint_trajectory_controller client does:
+# reliable, volatile
+CLI = RELIABLE
 START_TIMEOUT = 30.0   # s: rclpy, numpy and the cached numba code load on a busy 2-core machine
 NAMES = [f"joint{i}" for i in range(1, 7)]
 

@@ -9,6 +9,7 @@ The parameter services are called as ``ros2 param dump/describe/set`` call them
 """
 import json
 import math
+import re
 import signal
 
 import numpy as np
@@ -17,7 +18,7 @@ import yaml
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 
-from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
+from nodeprobe import (CLI, LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
                        JointTrajectory, assert_clean_exit, effort_limited_description, log_text,
                        stamp_ns)
 
@@ -433,3 +434,93 @@ def test_i18_5_a_law_set_on_a_fresh_install_leaves_no_gap_in_the_commands(
     assert list(cache.rglob("*.nbi")), "nothing compiled into NUMBA_CACHE_DIR"
     controller.signal(signal.SIGINT)
     assert_clean_exit(controller)
+
+
+def _accepted(proc) -> int:
+    return log_text(proc).count("trajectory accepted")
+
+
+@pytest.mark.timeout(90)
+def test_i18_1_a_trajectory_from_ros2_topic_pub_is_followed_and_so_is_the_same_one_again(
+        launch, probe):
+    # issue 18, item 1: `ros2 topic pub --once -w 1` (reliable, volatile) waited for a
+    # subscriber forever, the controller reading transient local only
+    controller = launch("controller", parameters={"publish_state": True})
+    references = probe.record(contract.REFERENCE.name, JointState)
+    probe.record(contract.COMMANDS.name, Float64MultiArray)  # it answers once it has a reader
+    states = probe.publisher(contract.JOINT_STATES.name, JointState)
+    trajectories = probe.publisher(contract.TRAJECTORY.name, JointTrajectory, CLI)
+    q = np.array([0.1, -0.2, 0.3, 0.0, 0.2, -0.1])
+    target = q + 0.2
+    t_ns = [7_000_000_000]
+
+    def answer(step_ns=1_000_000):
+        """Publish the state step_ns later until the controller answers it; its reference."""
+        while True:
+            t_ns[0] += step_ns
+            step_ns = 1_000_000
+            states.publish(probe.joint_state(t_ns[0], q, np.zeros(6)))
+            if probe.spin_until(lambda: references and stamp_ns(references[-1]) == t_ns[0], 0.3):
+                return np.array(references[-1].position)
+
+    answer()
+    # -w 1: the publisher waits until a subscriber matches it
+    assert probe.spin_until(lambda: probe.matched(contract.TRAJECTORY.name), START_TIMEOUT), \
+        controller.log_tail()
+    assert "incompatible QoS" not in log_text(controller)
+    trajectories.publish(probe.trajectory([2.0], [target]))
+    assert probe.spin_until(lambda: _accepted(controller) == 1, 10.0), controller.log_tail()
+    # followed: 1 ms into a straight line from where the arm is to the target in 2 s
+    np.testing.assert_allclose(answer(), q + 0.2 * 0.001 / 2.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(answer(500_000_000), q + 0.2 * 0.501 / 2.0, rtol=0, atol=1e-12)
+    # the same message again is a new trajectory (JTC replaces the current one with it): it
+    # starts over from now, where the arm is
+    trajectories.publish(probe.trajectory([2.0], [target]))
+    assert probe.spin_until(lambda: _accepted(controller) == 2, 10.0), controller.log_tail()
+    np.testing.assert_allclose(answer(), q + 0.2 * 0.001 / 2.0, rtol=0, atol=1e-12)
+    probe.spin_for(0.5)
+    assert _accepted(controller) == 2, controller.log_tail()
+    controller.signal(signal.SIGINT)
+    assert_clean_exit(controller)
+
+
+@pytest.mark.timeout(120)
+def test_i18_1_a_latched_trajectory_is_followed_once_by_a_controller_started_before_or_after_it(
+        launch, probe):
+    # the controller reads the trajectory twice, transient local and volatile: a latched
+    # writer's sample reaches both readers of a controller matched before it is written, and
+    # only the transient-local one of a controller started after it
+    earlier = launch("controller", name="controller_earlier")
+    latched = probe.publisher(contract.TRAJECTORY.name, JointTrajectory, LATCHED)
+
+    def readers() -> int:
+        return sum(info.node_name == contract.CONTROLLER for info in
+                   probe.node.get_subscriptions_info_by_topic(contract.TRAJECTORY.name))
+
+    def all_matched() -> bool:
+        return readers() >= 1 and latched.get_subscription_count() == readers()
+
+    assert probe.spin_until(all_matched, START_TIMEOUT), earlier.log_tail()
+    probe.spin_for(0.5)  # the controller's readers, made together, are discovered together
+    assert all_matched(), (readers(), latched.get_subscription_count())
+    latched.publish(probe.trajectory([1.0, 2.0], [[0.1] * 6, [0.2] * 6]))
+    assert probe.spin_until(lambda: _accepted(earlier) >= 1, 10.0), earlier.log_tail()
+    probe.spin_for(1.0)
+    assert _accepted(earlier) == 1, earlier.log_tail()
+    earlier.signal(signal.SIGINT)
+    assert_clean_exit(earlier)
+    probe.node.destroy_publisher(latched)
+    # the planner's scenario, published before the controller exists
+    planner = launch("planner")
+    assert planner.wait_for_log("published scenario", START_TIMEOUT), planner.log_tail()
+    points = re.search(r"published scenario .*: (\d+ points)", log_text(planner)).group(1)
+    later = launch("controller", name="controller_later")
+    assert probe.spin_until(lambda: _accepted(later) >= 1, START_TIMEOUT), later.log_tail()
+    probe.spin_for(1.0)
+    log = log_text(later)
+    assert log.count("trajectory accepted") == 1, log
+    assert f"trajectory accepted: {points}" in log, log
+    planner.signal(signal.SIGINT)
+    later.signal(signal.SIGINT)
+    assert_clean_exit(planner)
+    assert_clean_exit(later)

@@ -17,7 +17,7 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from arm_ros import contract
-from nodeprobe import START_TIMEOUT  # noqa: E402
+from nodeprobe import CLI, START_TIMEOUT  # noqa: E402
 
 NAMES = [f"joint{i}" for i in range(1, 7)]
 LATCHED_TOPICS = (contract.TRAJECTORY.name, contract.PLANNED_PATH.name,
@@ -91,7 +91,7 @@ def _publisher(node, topic):
     qos = QoSProfile(depth=100)
     qos.reliability = (ReliabilityPolicy.BEST_EFFORT if kind == "clock"
                        else ReliabilityPolicy.RELIABLE)
-    qos.durability = (DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched"
+    qos.durability = (DurabilityPolicy.TRANSIENT_LOCAL if contract.QOS_KINDS[kind].latched
                       else DurabilityPolicy.VOLATILE)
     return node.create_publisher(type(_messages()[topic][0]), topic, qos)
 
@@ -228,6 +228,41 @@ def test_recorder_killed_keeps_everything_flushed(launch, ros_context, tmp_path)
         assert kept == published[:len(kept)], topic
         assert result.counts[topic] == len(kept)
     assert recover_bag(bag_path).recovered is False  # a closed bag is left alone
+    node.destroy_node()
+
+
+@pytest.mark.timeout(60)
+def test_a_volatile_writers_trajectory_is_recorded_and_a_latched_one_once(launch, ros_context,
+                                                                         tmp_path):
+    # issue 18, item 1: the recorder read the trajectory transient local only, which a volatile
+    # writer (`ros2 topic pub`, any joint_trajectory_controller client) does not match
+    import copy
+    from trajectory_msgs.msg import JointTrajectory
+    node, messages, publishers, bag_path, recorder = _recording(launch, ros_context, tmp_path)
+    topic = contract.TRAJECTORY.name
+    (before,) = messages[topic]  # latched, published before the recorder existed
+    latched = publishers[topic]
+    volatile = node.create_publisher(JointTrajectory, topic, CLI)
+    _wait_matched({topic: volatile})
+    deadline = time.monotonic() + 15.0
+    while latched.get_subscription_count() < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert latched.get_subscription_count() == 2  # both readers: it delivers to each
+    again, typed = copy.deepcopy(before), copy.deepcopy(before)
+    _stamp(again.header.stamp, 3.5)
+    _stamp(typed.header.stamp, 0.0)
+    typed.points = typed.points[:1]
+    sent = [before]
+    for publisher, msg in ((latched, again), (volatile, typed), (volatile, typed)):
+        publisher.publish(msg)
+        sent.append(msg)
+        time.sleep(0.3)  # the bag's order is the publish order, across writers too
+    time.sleep(0.5)
+    recorder.signal(signal.SIGINT)
+    assert recorder.wait(10.0) == 0, recorder.log_tail()
+    # the volatile writer's both, the latched writer's each once
+    assert _recorded(bag_path, {topic: sent})[topic] == sent
+    assert read_bag(bag_path).counts[topic] == 4
     node.destroy_node()
 
 
