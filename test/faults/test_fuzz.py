@@ -209,6 +209,29 @@ def trajectories(draw):
     return msg
 
 
+@st.composite
+def valid_trajectories(draw):
+    """Trajectories the controller must follow: the joints in any order, 1-4 points of
+    finite positions (velocities given or not) at strictly increasing times. Drawn beside
+    the arbitrary ones, so that every run of the fuzzer tries some: Hypothesis also draws
+    from the constants of the modules loaded before it, which moves its derandomized
+    examples with the test order (a run once drew 40 invalid ones)."""
+    from trajectory_msgs.msg import JointTrajectoryPoint
+    names = list(draw(st.permutations(NAMES)))
+    m = draw(st.integers(1, 4))
+    finite = st.floats(-4.0, 4.0)
+    with_velocities = draw(st.booleans())
+    msg = JointTrajectory()
+    msg.joint_names = names
+    for k in range(m):
+        msg.points.append(JointTrajectoryPoint(
+            positions=draw(st.lists(finite, min_size=6, max_size=6)),
+            velocities=draw(st.lists(finite, min_size=6, max_size=6)) if with_velocities
+            else [], time_from_start=_duration((k, draw(st.integers(0, 999_999_999))))))
+    assert _trajectory_valid(msg)  # the strategy's own claim, by the independent rules
+    return msg
+
+
 def _trajectory_valid(msg) -> bool:
     """The joint_trajectory_controller's acceptance rules, stated independently."""
     names = list(msg.joint_names)
@@ -238,7 +261,7 @@ def test_controller_trajectories_fuzzed(launch, probe, limited_robot):
     seen = {"accepted": 0, "rejected": 0}
 
     @FUZZ
-    @given(trajectories())
+    @given(st.one_of(trajectories(), valid_trajectories()))
     def check(msg):
         start = len(log_text(ctl.proc))
         ctl.trajectories.publish(msg)
