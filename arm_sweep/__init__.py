@@ -32,7 +32,9 @@ wrench, payload and ``wrench`` together); ``wrench`` (6 values, N and N m, base 
 environment); ``disturbance`` (none | step | sine | noise) with ``disturbance_magnitude``
 (N m, std dev for noise; scalar or per joint), ``disturbance_frequency`` (Hz),
 ``disturbance_start`` (s), ``disturbance_seed``; ``viscous``, ``coulomb`` (the plant's friction,
-N m s/rad and N m, scalar or per joint; the controller's model keeps its own).
+N m s/rad and N m, scalar or per joint; the controller's model keeps its own);
+``effort_limits`` (true: the robot descriptions' effort limits, false: none on the plant nor
+on the controller's model, the loop as the paper's model has it).
 
 Each row: one column per grid or sample axis, ``run_index`` (position in the expansion),
 ``run_key`` (a hash of the run's full settings), ``steps``, ``wall_s`` (the closed loop's own

@@ -42,7 +42,7 @@ def _description(path: str | None) -> tuple[str, str]:
 
 @functools.lru_cache(maxsize=64)
 def _robot(path: str | None, mass_scale: tuple | None = None, viscous: tuple | None = None,
-           coulomb: tuple | None = None):
+           coulomb: tuple | None = None, effort_limits: bool = True):
     from arm_model import Robot
     from arm_model.description import DescriptionError
     source, text = _description(path)
@@ -67,6 +67,8 @@ def _robot(path: str | None, mass_scale: tuple | None = None, viscous: tuple | N
             friction["viscous"] = viscous[0] if len(viscous) == 1 else viscous[i]
         if coulomb is not None:
             friction["coulomb"] = coulomb[0] if len(coulomb) == 1 else coulomb[i]
+        if not effort_limits:
+            joint.setdefault("limits", {})["effort"] = None
     return Robot.from_dict(data, source)
 
 
@@ -105,10 +107,12 @@ def gains_of(run: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
 def build(run: dict) -> Run:
     """A resolved run's LoopSettings and trajectory: every axis onto the node parameter or
     the model it names (the controller's model scaled by mass_scale, the plant's friction,
-    the payload as a flange wrench the controller is told of with payload_known)."""
-    plant = _robot(run["robot"], None, _tuple(run["viscous"]), _tuple(run["coulomb"]))
+    the payload as a flange wrench the controller is told of with payload_known, both
+    robots without effort limits with effort_limits false)."""
+    limited = run["effort_limits"]
+    plant = _robot(run["robot"], None, _tuple(run["viscous"]), _tuple(run["coulomb"]), limited)
     nominal = run["controller_robot"] or run["robot"]
-    controller = _robot(nominal, _tuple(run["mass_scale"]))
+    controller = _robot(nominal, _tuple(run["mass_scale"]), None, None, limited)
     scenario, plan = _plan(run["scenario"], nominal, run["spline"], run["points_per_segment"])
     n = plant.n
     kp, kv = gains_of(run, n)

@@ -84,6 +84,7 @@ AXES = {
     "disturbance_seed": _sets(SIMULATOR, "disturbance_seed"),
     "viscous": Axis("gains", None, minimum=0.0),
     "coulomb": Axis("gains", None, minimum=0.0),
+    "effort_limits": Axis("bool", True),
 }
 BASE_ONLY = {
     "scenario": Axis("text", by_name(NODE_SCHEMAS[PLANNER])["scenario_file"].default),

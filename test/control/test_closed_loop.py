@@ -52,6 +52,15 @@ def _light_wrist(rotor_inertia):
     return Robot.from_dict(data)
 
 
+def _without_effort_limits():
+    """The default robot without its 1000 N m effort limits: the sampled loop's own stability,
+    which the bounds describe (at the limits an unstable wrist chatters between them)."""
+    data = read_yaml(config_file("robot.yaml"))
+    for joint in data["joints"]:
+        joint["limits"]["effort"] = None
+    return Robot.from_dict(data)
+
+
 def test_ctc_step_response_reaches_the_target(robot):
     run = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.5),
                                        ControllerSettings(robot, kp=KP, kv=KV)), _step(robot))
@@ -144,9 +153,10 @@ def test_light_joint_diverges_at_a_low_rate_and_converges_at_a_high_one():
     assert ctc.divergence is None and np.abs(np.rad2deg(ctc.e[-1])).max() < 1e-10
 
 
-def test_realtime_delay_halves_the_margin(robot):
+def test_realtime_delay_halves_the_margin():
     # one period of delay: the default wrist (B ~ 0.1) at 500 Hz has Kv T / B = 1.2 > 1 and
     # diverges; at 1 kHz (0.6) it holds, as measured on the prototype
+    robot = _without_effort_limits()
     pdg = ControllerSettings(robot, control_law="pdg", kp=KP, kv=KV)
     slow = run_closed_loop(LoopSettings(PlantSettings(robot, duration=2.0, rate_hz=500.0,
                                                       mode="realtime"), pdg), _step(robot))

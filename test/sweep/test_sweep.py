@@ -264,9 +264,11 @@ def test_an_unknown_scenario_is_one_line_before_any_run(tmp_path, capsys):
 
 def test_pdg_sweep_diverges_where_the_sampled_bound_says_and_the_report_draws_it(tmp_path):
     """Kv T / B_ii < 2 (delay 0) and < 1 (delay 1): runs well past the wrist's bound diverge,
-    runs well inside it do not (Kp small enough not to matter here)."""
+    runs well inside it do not (Kp small enough not to matter here). The bound is the sampled
+    loop's own: without effort limits, as config/sweeps/pdg_sampling.yaml runs it."""
     from PIL import Image
-    spec = {"base": {"scenario": "pick_place", "law": "pdg", "kp": 100.0, "duration": 1.0},
+    spec = {"base": {"scenario": "pick_place", "law": "pdg", "kp": 100.0, "duration": 1.0,
+                     "effort_limits": False},
             "grid": {"command_delay": [0, 1], "rate_hz": [250.0, 1000.0],
                      "kv": [10.0, 40.0, 150.0, 400.0]}}
     out = tmp_path / "out"
@@ -291,6 +293,21 @@ def test_pdg_sweep_diverges_where_the_sampled_bound_says_and_the_report_draws_it
     with Image.open(figures[0]) as image:
         assert image.size[0] > 800 and image.size[1] > 400
     assert "16 runs of 16 in the spec" in (out / "report.md").read_text()
+
+
+def test_effort_limits_false_takes_the_limits_off_the_plant_and_the_controller(tmp_path):
+    # PD+G at 1 kHz with Kv 400 (Kv T / B_66 = 4): without limits the wrist runs away past the
+    # divergence bound; at the default robot's 1000 N m the torque stays at the limit, and
+    # each period's velocity change with it (1000 N m x 1 ms / 0.1 kg m^2 = 10 rad/s): the
+    # wrist chatters below the bound instead
+    spec = {"base": {"scenario": "pick_place", "law": "pdg", "kv": 400.0, "duration": 0.3},
+            "grid": {"effort_limits": [True, False]}}
+    out = tmp_path / "out"
+    sweeps.sweep(write_spec(tmp_path / "s.yaml", spec), out, workers=0, progress=False)
+    rows = {row["effort_limits"]: row for row in sweeps.read_results(out).to_pylist()}
+    assert not rows[True]["diverged"] and rows[True]["max_torque_joint6"] == 1000.0
+    assert rows[False]["diverged"] and "joint" in rows[False]["error"]
+    assert rows[False]["max_torque_joint6"] > 1000.0
 
 
 def test_report_of_a_sampled_study_draws_each_axis_and_the_map(tmp_path, capsys):
