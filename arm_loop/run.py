@@ -39,7 +39,9 @@ class LoopResult:
     output after saturation, computed from state k); q_d, qd_d, qdd_d (K, n) rad, rad/s,
     rad/s^2. q_final, qd_final: the state after the last step (at t = K / rate_hz, one period
     after the last row: the simulator node publishes the row at t = duration and stops).
-    divergence: the PlantDivergence that ended the run early, or None.
+    divergence: the first PlantDivergence, the step the plant refused, or None; frozen: the
+    periods it held its state (``on_divergence: freeze``, the run goes on; with ``exit`` the
+    run ends at the divergence, its last row that step's).
     """
 
     t: np.ndarray
@@ -53,6 +55,7 @@ class LoopResult:
     q_final: np.ndarray
     qd_final: np.ndarray
     divergence: PlantDivergence | None = None
+    frozen: int = 0
 
     @property
     def e(self) -> np.ndarray:
@@ -107,8 +110,9 @@ def run_closed_loop(settings: LoopSettings, trajectory: JointTrajectory | None =
     trajectory: followed from absolute sim time ``trajectory_start`` s (rounded to the
     nanosecond as a ROS stamp would be; 0 = the first state's time, as a trajectory stamped
     0 is followed), or None to hold the first measured position. Every state is answered in
-    process, so the command-timeout policy never acts, and a divergence ends the run early
-    and is returned, not raised (both ``on_divergence`` policies stop stepping). With
+    process, so the command-timeout policy never acts; a divergence is returned, not raised:
+    with ``on_divergence: freeze`` the run goes on with the plant frozen until a command keeps
+    it within bounds, as the simulator node does, with ``exit`` it ends there. With
     ``plant.mode`` realtime each command acts one period late (zero torque over step 0), as
     the realtime mode does on an idle machine. engine: ``compiled`` (default; with
     ``dop853``, which only the Python loop has, the Python loop runs) or ``python``, the
@@ -121,20 +125,21 @@ def run_closed_loop(settings: LoopSettings, trajectory: JointTrajectory | None =
     p = settings.plant
     n = p.robot.n
     delay = settings.command_delay
-    policy = SteppingPolicy(plant, p.on_command_timeout, command_delay=delay)
+    policy = SteppingPolicy(plant, p.on_command_timeout, command_delay=delay,
+                            on_divergence=p.on_divergence)
     continuous = settings.hold == "continuous"
     steps = settings.steps
     if engine == "compiled" and p.integrator == "rk4":
-        t, rows, q_final, qd_final, divergence = compiled.run_loop(
+        t, rows, q_final, qd_final, divergence, frozen = compiled.run_loop(
             plant, controller, steps, command_delay=delay, hold=settings.hold,
-            told_wrench=told)
-        return LoopResult(t, *rows, q_final=q_final, qd_final=qd_final, divergence=divergence)
+            told_wrench=told, freeze=p.on_divergence == "freeze")
+        return LoopResult(t, *rows, q_final=q_final, qd_final=qd_final, divergence=divergence,
+                          frozen=frozen)
 
     law_of_state = (lambda s, q, qd: controller.update(s, q, qd).tau)
     t = np.empty(steps)
     rows = {key: np.empty((steps, n)) for key in
             ("q", "qd", "tau_applied", "tau_command", "q_d", "qd_d", "qdd_d")}
-    divergence = None
     done = steps
     for k in range(steps):
         t_k = seconds(step_time_ns(k, p.rate_hz))
@@ -147,21 +152,14 @@ def run_closed_loop(settings: LoopSettings, trajectory: JointTrajectory | None =
         rows["q_d"][k] = out.q_d
         rows["qd_d"][k] = out.qd_d
         rows["qdd_d"][k] = out.qdd_d
-        if continuous:
-            try:
-                rows["tau_applied"][k] = plant.step_continuous(law_of_state)
-                continue
-            except PlantDivergence as error:
-                rows["tau_applied"][k] = plant.last_tau
-                divergence = error
-        else:
-            outcome = policy.step(out.tau)  # every state is answered: no timeout in process
-            rows["tau_applied"][k] = outcome.tau
-            divergence = outcome.divergence
-        if divergence is not None:
+        # every state is answered: no timeout in process
+        outcome = policy.step_continuous(law_of_state) if continuous else policy.step(out.tau)
+        rows["tau_applied"][k] = outcome.tau
+        if outcome.divergence is not None and not outcome.frozen:
             done = k + 1
             break
     return LoopResult(t[:done], *(rows[key][:done] for key in
                                   ("q", "qd", "tau_applied", "tau_command", "q_d", "qd_d",
                                    "qdd_d")),
-                      q_final=plant.q.copy(), qd_final=plant.qd.copy(), divergence=divergence)
+                      q_final=plant.q.copy(), qd_final=plant.qd.copy(),
+                      divergence=policy.divergence, frozen=policy.frozen)

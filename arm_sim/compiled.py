@@ -5,9 +5,11 @@ for step and with the same arithmetic: the controller's law (CTC eq. 42 or PD+G 
 or without G, saturated at the controller model's effort limits), the plant's period (the
 command saturated at the plant's limits plus the disturbance d(t_k), held over the period
 with the flange wrench F_e(t_k); RK4 in ``substeps`` sub-steps, or the law re-evaluated at
-every stage for ``continuous`` hold), one-period command delay, and the plant's divergence
-checks with the same PlantDivergence. Nothing is allocated per step: the forward and inverse
-dynamics run in ``arm_model.fast``'s preallocated data (``make_data``).
+every stage for ``continuous`` hold), the end stops (``arm_sim.stops``, the same kernel the
+Plant calls), one-period command delay, and the plant's divergence checks with the same
+PlantDivergence, after which the run ends or the plant freezes (``on_divergence``) as the
+stepping policy says. Nothing is allocated per step: the forward and inverse dynamics run in
+``arm_model.fast``'s preallocated data (``make_data``).
 
 What is not a pure function of the step index is prepared in Python before the loop: the
 times t_k (integer nanoseconds, as every node reads them) and the disturbance sequence
@@ -21,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from arm_model import fast, jitcache
+from arm_sim import stops
 from arm_sim.plant import PlantDivergence, seconds, step_time_ns
 
 CTC, PDG = 0, 1
@@ -50,6 +53,9 @@ class CompiledPlant(NamedTuple):
     model: fast.Model
     limits: np.ndarray       # (n,) N m, the effort limits the command is saturated at
     bound: np.ndarray        # (n,) rad/s, |qd| beyond it is a divergence
+    lower: np.ndarray        # (n,) rad, the lower end stops (-inf: none)
+    upper: np.ndarray        # (n,) rad, the upper end stops (inf: none)
+    freeze: bool             # a refused step holds the state (on_divergence freeze), else ends
     substeps: int            # RK4 steps per period
     dt: float                # s, the period
     disturbance: np.ndarray  # (steps, n) N m, d(t_k)
@@ -82,12 +88,14 @@ class Rows(NamedTuple):
 
 
 class Outcome(NamedTuple):
-    """How ``_loop`` ended."""
-    steps: int     # periods done
-    status: int    # _OK, _NOT_FINITE, _TOO_FAST or _BAD_COMMAND
-    joint: int     # the joint at fault (0 when _OK)
-    q: float       # rad, its position after the failed step; N m, the command (_BAD_COMMAND)
-    qd: float      # rad/s, its velocity after the failed step
+    """How ``_loop`` ended, and its first refused step."""
+    steps: int      # periods done
+    status: int     # _OK, _NOT_FINITE, _TOO_FAST (the first refused step) or _BAD_COMMAND
+    joint: int      # the joint at fault (0 when _OK)
+    q: float        # rad, its position after the refused step; N m, the command (_BAD_COMMAND)
+    qd: float       # rad/s, its velocity after the refused step
+    refused: int    # the step index k + 1 at the end of the first refused step (0: none)
+    frozen: int     # periods the plant held its state
 
 
 class Stages(NamedTuple):
@@ -245,14 +253,15 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
     (K, n)); ``delay`` 1 applies each command one period late, ``continuous`` re-evaluates
     the law at every RK4 stage.
 
-    Returns an Outcome; q, qd then hold the state before the failed step (as the Plant
-    leaves it).
+    Returns an Outcome; q, qd then hold the state after the last step taken (as the Plant
+    leaves it: a refused step is not taken).
     """
     n = q.shape[0]
     steps = times.shape[0] - 1
     plant_model, plant_limits, bound = plant.model, plant.limits, plant.bound
     substeps, disturbance, disturbed = plant.substeps, plant.disturbance, plant.disturbed
     plant_wrench = plant.wrench
+    lower, upper, freeze = plant.lower, plant.upper, plant.freeze
     out_q, out_qd, out_applied, out_command = rows.q, rows.qd, rows.tau_applied, rows.tau_command
     out_q_d, out_qd_d, out_qdd_d = rows.q_d, rows.qd_d, rows.qdd_d
     data = fast.make_data(n)
@@ -267,6 +276,9 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
     tau = np.empty(n)
     w = np.empty(6)
     q_new, qd_new = np.empty(n), np.empty(n)
+    stop_scratch = stops.make_scratch(n)
+    hit = np.zeros(n, dtype=np.int8)
+    status, joint, bad_q, bad_qd, refused, frozen = _OK, 0, 0.0, 0.0, 0, 0
     # a stage's reference: the record keeps the step's only
     stage_q_d, stage_qd_d, stage_qdd_d = np.empty(n), np.empty(n), np.empty(n)
     stage_tau = np.empty(n)
@@ -336,22 +348,39 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
         else:
             for j in range(n):
                 if not np.isfinite(applied[j]):
-                    return Outcome(k, _BAD_COMMAND, j, applied[j], 0.0)
+                    return Outcome(k, _BAD_COMMAND, j, applied[j], 0.0, 0, frozen)
             for j in range(n):
                 tau[j] = _clip(applied[j], plant_limits[j])
                 if disturbed:
                     tau[j] = tau[j] + disturbance[k, j]
             _rk4_zoh(plant_model, q, qd, tau, w, h, substeps, data, stages, q_new, qd_new)
         out_applied[k] = tau
+        fault, at = _OK, 0
         for j in range(n):
             if not (np.isfinite(q_new[j]) and np.isfinite(qd_new[j])):
-                return Outcome(k + 1, _NOT_FINITE, j, q_new[j], qd_new[j])
-        for j in range(n):
-            if abs(qd_new[j]) > bound[j]:
-                return Outcome(k + 1, _TOO_FAST, j, q_new[j], qd_new[j])
+                fault, at = _NOT_FINITE, j
+                break
+        if fault == _OK:
+            for j in range(n):
+                if q_new[j] > upper[j] or q_new[j] < lower[j]:
+                    stops.end_stops_into(plant_model, lower, upper, q_new, qd_new, data,
+                                         stop_scratch, hit)
+                    break
+            for j in range(n):
+                if abs(qd_new[j]) > bound[j]:
+                    fault, at = _TOO_FAST, j
+                    break
+        if fault != _OK:
+            if refused == 0:
+                status, joint, bad_q, bad_qd, refused = fault, at, q_new[at], qd_new[at], k + 1
+            if not freeze:
+                return Outcome(k + 1, status, joint, bad_q, bad_qd, refused, frozen)
+            frozen += 1
+            out_applied[k] = 0.0  # a frozen period applies nothing
+            continue
         q[:] = q_new
         qd[:] = qd_new
-    return Outcome(steps, _OK, 0, 0.0, 0.0)
+    return Outcome(steps, status, joint, bad_q, bad_qd, refused, frozen)
 
 
 def _wrench(wrench) -> "Wrench":
@@ -361,16 +390,18 @@ def _wrench(wrench) -> "Wrench":
 
 
 def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str = "zoh",
-             told_wrench=None):
+             told_wrench=None, freeze: bool = False):
     """``steps`` periods of ``plant`` (an arm_sim.plant.Plant, rk4, at its step 0) under
     ``controller`` (an arm_control.controller.Controller, its trajectory set), compiled.
 
     told_wrench: the FlangeWrench the controller's CTC is told of (None: none), which
-    ``controller`` was built with (as ``run_closed_loop`` does). Returns (t (K,), rows: q, qd,
-    tau_applied, tau_command, q_d, qd_d, qdd_d each (K, n), q_final (n,), qd_final (n,),
-    divergence PlantDivergence | None), K the steps done. Raises ValueError for a non-finite
-    command (as Plant.step does). The disturbance's generator advances by the draws the run
-    used, as with the Python loop.
+    ``controller`` was built with (as ``run_closed_loop`` does). freeze: a step the plant
+    refuses holds the state and the run goes on (``on_divergence: freeze``), else the run ends
+    there. Returns (t (K,), rows: q, qd, tau_applied, tau_command, q_d, qd_d, qdd_d each (K, n),
+    q_final (n,), qd_final (n,), divergence: the first refused step's PlantDivergence or None,
+    frozen: the periods the plant held its state), K the steps done. Raises ValueError for a
+    non-finite command (as Plant.step does). The disturbance's generator advances by the draws
+    the run used, as with the Python loop.
     """
     if plant.integrator != "rk4":
         raise ValueError(f"integrator: the compiled loop runs rk4 only, got {plant.integrator!r}")
@@ -396,7 +427,10 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
     compiled_plant = CompiledPlant(
         model=fast.unpack(plant.robot.packed_model),
         limits=np.asarray(plant.effort_limits, dtype=float),
-        bound=np.asarray(plant.velocity_bound, dtype=float), substeps=int(plant.substeps),
+        bound=np.asarray(plant.velocity_bound, dtype=float),
+        lower=np.asarray(plant.position_lower, dtype=float),
+        upper=np.asarray(plant.position_upper, dtype=float), freeze=bool(freeze),
+        substeps=int(plant.substeps),
         dt=float(plant.dt), disturbance=sequence, disturbed=disturbance.kind != "none",
         wrench=_wrench(plant.wrench))
     compiled_controller = CompiledController(
@@ -419,7 +453,7 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
                          f"got {float(outcome.q)!r}")
     divergence = None
     if status != _OK:
-        t_end = seconds(step_time_ns(done, plant.rate_hz))
+        t_end = seconds(step_time_ns(outcome.refused, plant.rate_hz))
         if status == _NOT_FINITE:
             reason = (f"state is not finite (q = {float(outcome.q)!r} rad, "
                       f"qd = {float(outcome.qd)!r} rad/s)")
@@ -427,7 +461,8 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
             reason = (f"velocity {outcome.qd:.6g} rad/s exceeds the divergence bound "
                       f"{plant.velocity_bound[joint]:.6g} rad/s")
         divergence = PlantDivergence(t_end, names[joint], reason)
-    return (times[:done], Rows(*(row[:done] for row in rows)), q, qd, divergence)
+    return (times[:done], Rows(*(row[:done] for row in rows)), q, qd, divergence,
+            int(outcome.frozen))
 
 
 @njit(cache=True)
@@ -462,4 +497,4 @@ def flange_errors(params, q, q_d):
     return position, orientation
 
 
-jitcache.track(globals(), fast)
+jitcache.track(globals(), fast, stops)

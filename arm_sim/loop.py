@@ -22,42 +22,63 @@ from arm_sim.plant import Plant, PlantDivergence
 
 from arm_control.laws import MODES  # noqa: F401 - the loop modes, defined once
 TIMEOUT_POLICIES = ("hold", "zero")
-DIVERGENCE_POLICIES = ("exit", "freeze")
+DIVERGENCE_POLICIES = ("freeze", "exit")
 
 
 @dataclass
 class StepOutcome:
-    """One period: tau (n,) N m applied over it (the plant's last torque when it diverged);
-    divergence: the PlantDivergence that stopped it, else None (the state is then unchanged);
-    saturated: the command was clipped at an effort limit."""
+    """One period: tau (n,) N m applied over it (zero over a frozen period; the refused
+    torque when the run ends there, ``on_divergence: exit``); divergence: the PlantDivergence
+    that refused the period's step, else None; frozen: the plant held its state over the
+    period (``on_divergence: freeze``; with ``exit`` the run ends instead); saturated: the
+    command was clipped at an effort limit; events: (level, text) lines to log, as a pacer's
+    ``Period`` has them."""
 
     tau: np.ndarray
     divergence: PlantDivergence | None = None
     saturated: bool = False
+    frozen: bool = False
+    events: tuple = ()
 
 
 class SteppingPolicy:
-    """Answer matching's other half: which torque each period gets, and the plant's step.
+    """Answer matching's other half: which torque each period gets, the plant's step, and what
+    a step that would diverge does.
 
     plant: the ``Plant`` to step. on_timeout: ``hold`` (keep the last command) or ``zero``
     when a period has no answer. command_delay: 0 (the answer to state k acts over period k,
     lockstep) or 1 (over period k + 1, with zero torque over period 0, as the realtime mode on
-    an idle machine). Counts the periods without an answer (``timeouts``).
+    an idle machine). on_divergence: what a period whose step the plant refuses (its end state
+    not finite, or a joint beyond its divergence bound: ``PlantDivergence``) does: ``freeze``
+    holds the state over that period (sim time goes on, nothing is applied) and tries the
+    command in force again the next period, so that the plant moves on with the first command
+    that keeps it within bounds; ``exit`` ends the run there. Counts the periods without an
+    answer (``timeouts``) and the frozen ones (``frozen``); ``divergence`` is the first
+    refusal. Says, once each, the start and the end of a freeze and each end stop a joint hits.
     """
 
-    def __init__(self, plant: Plant, on_timeout: str = "hold", command_delay: int = 0):
+    def __init__(self, plant: Plant, on_timeout: str = "hold", command_delay: int = 0,
+                 on_divergence: str = "freeze"):
         if on_timeout not in TIMEOUT_POLICIES:
             raise ValueError(f"on_command_timeout: expected one of {list(TIMEOUT_POLICIES)}, "
                              f"got {on_timeout!r}")
         if command_delay not in (0, 1):
             raise ValueError(f"command_delay: expected 0 or 1, got {command_delay!r}")
+        if on_divergence not in DIVERGENCE_POLICIES:
+            raise ValueError(f"on_divergence: expected one of {list(DIVERGENCE_POLICIES)}, "
+                             f"got {on_divergence!r}")
         self.plant = plant
         self.on_timeout = on_timeout
         self.command_delay = command_delay
+        self.on_divergence = on_divergence
         n = plant.robot.n
         self.command = np.zeros(n)   # the command in force, N m
         self._pending = np.zeros(n)  # with a delay: the command that acts next period
         self.timeouts = 0
+        self.frozen = 0              # periods the plant held its state
+        self.divergence: PlantDivergence | None = None
+        self._freeze = 0             # length of the current freeze, periods
+        self._said_stops: set = set()  # (joint, side) said
 
     def step(self, answer: np.ndarray | None) -> StepOutcome:
         """One period from the plant's current state. answer: (n,) N m, the finite command
@@ -73,11 +94,58 @@ class SteppingPolicy:
         else:
             applied = self.command
         saturated = self.plant.saturates(applied)
+        return self._guarded(lambda: self.plant.step(applied), saturated)
+
+    def step_continuous(self, law) -> StepOutcome:
+        """One period with the law re-evaluated at every RK4 stage (``Plant.step_continuous``),
+        the in-process loop's ``continuous`` hold; a refused step as in ``step``."""
+        return self._guarded(lambda: self.plant.step_continuous(law), False)
+
+    def _guarded(self, step, saturated: bool) -> StepOutcome:
+        plant = self.plant
+        t = plant.t
         try:
-            tau = self.plant.step(applied)
+            tau = step()
         except PlantDivergence as error:
-            return StepOutcome(self.plant.last_tau, error, saturated)
-        return StepOutcome(tau, None, saturated)
+            if self.divergence is None:
+                self.divergence = error
+            if self.on_divergence == "exit":
+                return StepOutcome(plant.last_tau, error, saturated,
+                                   events=(("error", f"{error}; on_divergence = exit: the plant "
+                                                     f"is stopped"),))
+            plant.hold()
+            self.frozen += 1
+            self._freeze += 1
+            events = ()
+            if self._freeze == 1:
+                events = (("error", f"{error}; on_divergence = freeze: the step is refused and "
+                                    f"the state held, and each period tries the command in "
+                                    f"force again: the plant moves on with the first one that "
+                                    f"keeps it within bounds"),)
+            return StepOutcome(plant.last_tau, error, saturated, True, events)
+        events = ()
+        if self._freeze:
+            events = (("info", f"plant resumed at t = {t:.6f} s after {self._freeze} frozen "
+                               f"periods"),)
+            self._freeze = 0
+        if plant.stops.any():
+            events += self._stop_events(plant.t)
+        return StepOutcome(tau, None, saturated, False, events)
+
+    def _stop_events(self, t: float) -> tuple:
+        """Each end stop a joint is at after the step that ended at t s, said once per run."""
+        plant = self.plant
+        out = []
+        for i in np.flatnonzero(plant.stops):
+            side = "upper" if plant.stops[i] > 0 else "lower"
+            if (i, side) in self._said_stops:
+                continue
+            self._said_stops.add((i, side))
+            limit = plant.position_upper[i] if side == "upper" else plant.position_lower[i]
+            out.append(("warning", f"{plant.robot.joint_names[i]} hit its {side} end stop at "
+                                   f"{limit:g} rad at t = {t:.6f} s: it is stopped there "
+                                   f"(inelastic; said once per joint and stop)"))
+        return tuple(out)
 
 
 class LatencyRecord:

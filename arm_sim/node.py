@@ -16,9 +16,11 @@ wall clock at rate_hz with the newest command, warn (throttled) while the loop f
 and log a summary at the end. When, how long and with which command each period steps, and
 what is said about it, is the policy of ``arm_sim.loop`` (``LockstepPacer``,
 ``RealtimePacer``; without an answer in time ``SteppingPolicy`` applies
-``on_command_timeout``): this node only spins, steps, publishes and logs what they say. The
-node exits 0 once sim time reaches ``duration`` (0 = forever), 1 on a divergence
-(``on_divergence: exit``) or a timeout with ``stop_on_command_timeout``.
+``on_command_timeout``; a step the plant refuses, ``on_divergence``): this node only spins,
+steps, publishes and logs what they say. The node exits 0 once sim time reaches ``duration``
+(0 = forever), 1 at once on a divergence with ``on_divergence: exit``, 1 at the duration when
+the plant froze in the run (``on_divergence: freeze``: it stays up meanwhile), and 1 on a
+timeout with ``stop_on_command_timeout``.
 """
 from __future__ import annotations
 
@@ -84,7 +86,8 @@ class Simulator(SuiteNode):
                                velocity_factor=v["divergence_velocity_factor"])
         except (InputError, ValueError) as error:
             raise StartupError(str(error)) from None
-        self.policy = SteppingPolicy(self.plant, v["on_command_timeout"])
+        self.policy = SteppingPolicy(self.plant, v["on_command_timeout"],
+                                     on_divergence=v["on_divergence"])
         self.mode = v["mode"]
         self.duration = v["duration"]
         self.steps = int(round(self.duration * v["rate_hz"])) if self.duration else None
@@ -200,7 +203,8 @@ class Simulator(SuiteNode):
 
         def compile_():
             try:
-                with announce(self.log.info, PLANT, "the plant's forward dynamics and RK4 step"):
+                with announce(self.log.info, PLANT,
+                              "the plant's forward dynamics, RK4 step and end stops"):
                     compile_plant(self.plant)
             finally:  # should it fail, the first step compiles instead
                 done.set()
@@ -274,15 +278,17 @@ class Simulator(SuiteNode):
         return False
 
     def _step(self, answer) -> np.ndarray | None:
-        """One period through the stepping policy; the applied torque, None after a
-        divergence (logged). Saturation is said at most once a second."""
+        """One period through the stepping policy; the applied torque (zero over a frozen
+        period), None when the run ends at a divergence (``on_divergence: exit``). What the
+        policy says is logged; saturation at most once a second."""
         outcome = self.policy.step(answer)
         if outcome.saturated:
             self._report_saturation()
+        self._say(outcome.events)
         if outcome.divergence is not None:
-            self.log.error(f"{outcome.divergence}; the plant is stopped")
-            self.diverged = str(outcome.divergence)
-            return None
+            self.diverged = self.diverged or str(outcome.divergence)
+            if not outcome.frozen:
+                return None
         return outcome.tau
 
     def _report_saturation(self) -> None:
@@ -314,7 +320,12 @@ class Simulator(SuiteNode):
             end = self.loop_end or time.perf_counter()
             self.log.info(self.stats.summary(self.plant.k, end - self.wall_start,
                                              self._controller_matched()))
-        return self._diverged() if self.diverged is not None else code
+        if self.policy.frozen:
+            self.log.error(f"the plant was frozen for {self.policy.frozen} periods of the run; "
+                           f"the first: {self.diverged}")
+            if self.loop_end is not None:  # the run reached its duration: it failed
+                return EXIT_FAILURE
+        return code
 
     def _start_clock(self, matched: bool) -> bool:
         """realtime: the wall clock starts once the controller has answered state 0 (a
@@ -356,20 +367,13 @@ class Simulator(SuiteNode):
                 return EXIT_FAILURE
         return 0
 
-    def _diverged(self) -> int:
-        if self.values["on_divergence"] == "exit":
-            return EXIT_FAILURE
-        while not self.stop:  # freeze: stay up, publish nothing more
-            self.spin()
-        return 0
-
     def _write_stats(self):
         path = self.values["stats_file"]
         if path:
             end = self.loop_end if self.loop_end is not None else time.perf_counter()
             stats = self.stats.as_dict(self.plant.k, loop_wall_s=end - self.wall_start,
-                                       drain_s=self.drain_s,
-                                       drained=self.drained, diverged=self.diverged)
+                                       drain_s=self.drain_s, drained=self.drained,
+                                       diverged=self.diverged, frozen=self.policy.frozen)
             with open(path, "w") as handle:
                 json.dump(stats, handle, indent=1)
 

@@ -41,8 +41,11 @@ SCHEMA = (
     Param("divergence_velocity_factor", "float", 10.0,
           "diverged when |qd| exceeds this times the joint's velocity limit", low=1.0,
           low_open=True, loop=True),
-    Param("on_divergence", "str", "exit",
-          "exit (code 1) | freeze (stay up, stop stepping)", choices=DIVERGENCE_POLICIES, loop=True),
+    Param("on_divergence", "str", "freeze",
+          "a step that would take the state beyond the divergence bound or make it non-finite "
+          "is refused; then freeze (stay up, the state held, each period tries the command in "
+          "force again until one keeps the plant within bounds; exit 1 at the duration) | exit "
+          "(exit 1 at once)", choices=DIVERGENCE_POLICIES, loop=True),
     Param("publish_tf", "bool", True,
           "publish /tf live (one transform per URDF joint, as robot_state_publisher) while "
           "someone reads it; needs tf2_msgs (a ROS 2 install), else said once and off"),

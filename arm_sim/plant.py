@@ -9,7 +9,11 @@ One step k -> k+1 holds over the period T = 1 / rate_hz the applied torque
 
 and the flange wrench F_e(t_k); friction Fv qd + Fs sgn(qd) and J^T F_e act inside the
 equation of motion B qdd + N = tau (N of eq. 31), so they are integrated continuously,
-not held. sat() clips each joint at its effort limit where the description sets one.
+not held. sat() clips each joint at its effort limit where the description sets one. A
+joint that ends a step beyond a position limit of its description is stopped there by a
+perfectly inelastic end stop (``arm_sim.stops``). A step whose end state is not finite or
+moves a joint faster than its divergence bound is not taken: it raises PlantDivergence and
+leaves the state as it was (what then happens is the stepping policy's, ``arm_sim.loop``).
 """
 from __future__ import annotations
 
@@ -19,14 +23,16 @@ import numpy as np
 
 from arm_sim.disturbance import Disturbance, FlangeWrench
 from arm_sim.integrate import INTEGRATORS, dop853_step, rk4_step, rk4_step_feedback
+from arm_sim.stops import end_stops
 
 NANOSECONDS = 1_000_000_000
 
 
 class PlantDivergence(RuntimeError):
-    """The plant's state became non-finite or a joint far exceeded its velocity limit.
+    """A step would have made the plant's state non-finite or a joint far exceed its velocity
+    limit: it was not taken.
 
-    Attributes: t (s) at the end of the failed step, joint (name), reason (text).
+    Attributes: t (s) at the end of the refused step, joint (name), reason (text).
     """
 
     def __init__(self, t: float, joint: str, reason: str):
@@ -62,7 +68,9 @@ class Plant:
     rate_hz: control rate (one ``step`` = 1 / rate_hz s); integrator ``rk4`` (with
     ``substeps`` sub-steps per period) or ``dop853`` (reference, slow);
     velocity_factor: divergence is declared when |qd_i| > velocity_factor x the joint's
-    velocity limit (or > ``velocity_cap`` rad/s for a joint without a limit).
+    velocity limit (or > ``velocity_cap`` rad/s for a joint without a limit). The position
+    limits are end stops; ``stops`` (n,) says which joints ended the last step at one (+1
+    upper, -1 lower, 0 free).
     """
 
     def __init__(self, robot, q0, qd0=None, *, rate_hz: float = 1000.0, integrator: str = "rk4",
@@ -92,9 +100,20 @@ class Plant:
         self._limited = bool(np.isfinite(self.effort_limits).any())  # skip clip() when unlimited
         limits = robot.velocity_limits
         self.velocity_bound = np.where(np.isfinite(limits), velocity_factor * limits, velocity_cap)
+        positions = robot.position_limits
+        self.position_lower = np.array([-np.inf if p is None else p[0] for p in positions])
+        self.position_upper = np.array([np.inf if p is None else p[1] for p in positions])
+        self._stopped = any(p is not None for p in positions)  # skip the stops when none
         self.k = 0
         self.last_tau = np.zeros(n)
+        self.stops = np.zeros(n, dtype=np.int8)
         self.q = self._initial(q0, "initial_positions")
+        outside = (self.q < self.position_lower) | (self.q > self.position_upper)
+        if outside.any():
+            i = int(np.argmax(outside))
+            raise ValueError(f"initial_positions[{i}] ({robot.joint_names[i]}): expected a "
+                             f"position within its limits [{self.position_lower[i]:g}, "
+                             f"{self.position_upper[i]:g}] rad, got {self.q[i]!r}")
         self.qd = np.zeros(n) if qd0 is None else self._initial(qd0, "initial_velocities")
 
     def _initial(self, value, name: str) -> np.ndarray:
@@ -135,8 +154,8 @@ class Plant:
         """Apply ``command`` (n,) N m over one period from the current state; returns tau_k.
 
         Raises ValueError for a non-finite command (nothing happens), PlantDivergence
-        (state left unchanged) when the new state is non-finite or a velocity far exceeds
-        its limit.
+        (state and time left unchanged) when the new state is non-finite or a velocity far
+        exceeds its limit once the end stops acted.
         """
         finite = np.isfinite(command)
         if not finite.all():
@@ -150,10 +169,16 @@ class Plant:
             q, qd = rk4_step(self.robot, self.q, self.qd, tau, wrench, self.dt, self.substeps)
         else:
             q, qd = dop853_step(self.robot, self.q, self.qd, tau, wrench, self.dt)
-        self._check(q, qd)
-        self.q, self.qd = q, qd
-        self.k += 1
+        self._commit(q, qd)
         return tau
+
+    def hold(self) -> None:
+        """A period in which the plant does not move: sim time advances by one period, the
+        state stays as it is and the torque applied over it is zero (a refused step: see
+        ``arm_sim.loop.SteppingPolicy``)."""
+        self.last_tau = np.zeros(self.robot.n)
+        self.stops = np.zeros(self.robot.n, dtype=np.int8)
+        self.k += 1
 
     def step_continuous(self, law) -> np.ndarray:
         """One period with the command re-evaluated at every RK4 stage (no hold), as a
@@ -172,12 +197,12 @@ class Plant:
         self.last_tau = tau
         q, qd = rk4_step_feedback(self.robot, self.q, self.qd, torque, self.wrench.at(self.t),
                                   self.t, self.dt, self.substeps)
-        self._check(q, qd)
-        self.q, self.qd = q, qd
-        self.k += 1
+        self._commit(q, qd)
         return tau
 
-    def _check(self, q: np.ndarray, qd: np.ndarray) -> None:
+    def _commit(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """The step's end state (q, qd fresh arrays): checked, stopped at the end stops,
+        checked against the divergence bound, then made the plant's; PlantDivergence else."""
         t_end = seconds(step_time_ns(self.k + 1, self.rate_hz))
         names = self.robot.joint_names
         finite = np.isfinite(q) & np.isfinite(qd)
@@ -185,9 +210,16 @@ class Plant:
             i = int(np.argmin(finite))
             raise PlantDivergence(t_end, names[i], f"state is not finite (q = {float(q[i])!r} "
                                                   f"rad, qd = {float(qd[i])!r} rad/s)")
+        if self._stopped and ((q > self.position_upper).any()
+                              or (q < self.position_lower).any()):
+            stops = end_stops(self.robot, self.position_lower, self.position_upper, q, qd)
+        else:
+            stops = np.zeros(self.robot.n, dtype=np.int8)
         over = np.abs(qd) > self.velocity_bound
         if over.any():
             i = int(np.argmax(over))
             raise PlantDivergence(t_end, names[i], f"velocity {qd[i]:.6g} rad/s exceeds the "
                                                   f"divergence bound {self.velocity_bound[i]:.6g} "
                                                   f"rad/s")
+        self.q, self.qd, self.stops = q, qd, stops
+        self.k += 1

@@ -41,7 +41,8 @@ Each row: one column per grid or sample axis, ``run_index`` (position in the exp
 wall time), ``diverged``, ``diverged_at_s``, per joint ``rms_deg_<joint>``, ``max_deg_<joint>``,
 ``final_deg_<joint>``, ``max_torque_<joint>``, the flange errors ``flange_position_rms_m``,
 ``flange_position_max_m``, ``flange_orientation_rms_deg``, ``flange_orientation_max_deg``, and
-``error`` (empty, the divergence, or the exception that ended the run).
+``error`` (empty, the divergence, or the exception that ended the run). A run ends at its
+first divergence (the plant's ``on_divergence: exit``), where a node would freeze.
 """
 from arm_sweep.cluster import SPEC, SweepSummary, group_runs, local_cluster, report, sweep
 from arm_sweep.runs import Run, build, gains_of, run_key, run_one

@@ -127,7 +127,9 @@ def build(run: dict) -> Run:
                                             "disturbance_magnitude"),
         "disturbance_frequency": run["disturbance_frequency"],
         "disturbance_start": run["disturbance_start"],
-        "disturbance_seed": run["disturbance_seed"], "wrench": wrench}
+        "disturbance_seed": run["disturbance_seed"], "wrench": wrench,
+        # a study counts a divergence and its time: the run ends there instead of freezing
+        "on_divergence": "exit"}
     told = {"control_law": run["law"], "kp": kp.tolist(), "kv": kv.tolist(),
             "gravity_compensation": run["gravity_compensation"]}
     if run["payload_known"]:

@@ -106,8 +106,11 @@ arm_simulator:
     substeps: 1
     # diverged when |qd| exceeds this times the joint's velocity limit; (1, inf]
     divergence_velocity_factor: 10.0
-    # exit (code 1) | freeze (stay up, stop stepping)
-    on_divergence: exit
+    # a step that would take the state beyond the divergence bound or make it non-finite is
+    #   refused; then freeze (stay up, the state held, each period tries the command in force
+    #   again until one keeps the plant within bounds; exit 1 at the duration) | exit (exit 1 at
+    #   once)
+    on_divergence: freeze
     # publish /tf live (one transform per URDF joint, as robot_state_publisher) while someone
     #   reads it; needs tf2_msgs (a ROS 2 install), else said once and off
     publish_tf: true

@@ -46,6 +46,29 @@ def _step(names):
     return JointTrajectory(names, [0.0], [TARGET])
 
 
+# Near the end stops, a step beyond them: joints 1 and 3 pushed into their upper stops (both
+# in the same step, so the stops act together), joint 5 into its lower one.
+NEAR_STOPS = np.array([2.9, -0.2, 2.95, 0.0, -2.9, -0.1])
+BEYOND = np.array([3.4, -0.2, 3.5, 0.0, -3.4, -0.1])
+
+
+def _beyond(names):
+    return JointTrajectory(names, [0.0], [BEYOND])
+
+
+def _fast(names):
+    """Out and back in 0.6 s, joint6 at up to 5.2 rad/s: beyond the divergence bound of a
+    factor of 1.2 (3.6 rad/s). A plant that refuses those steps freezes, and moves on once the
+    reference comes back towards where it stands."""
+    times = np.linspace(0.0, 0.6, 13)
+    w = 2.0 * np.pi / 0.6
+    amplitude = np.array([0.2, 0.2, 0.2, 0.2, 0.2, 1.0])
+    positions = Q0 + np.outer(0.5 * (1.0 - np.cos(w * times)), amplitude)
+    velocities = np.outer(0.5 * w * np.sin(w * times), amplitude)
+    accelerations = np.outer(0.5 * w * w * np.cos(w * times), amplitude)
+    return JointTrajectory(names, times, positions, velocities, accelerations)
+
+
 ROBOT = _robot()
 NAMES = ROBOT.joint_names
 
@@ -103,6 +126,15 @@ CASES = {
                    disturbance_seed=11, wrench=(0.0, 0.0, 9.81, 0.0, 0.0, 0.0))),
     "hold continuous, saturated": dict(plant_robot=_robot(effort=8.0), hold="continuous",
                                        trajectory=_step(NAMES)),
+    "end stops": dict(trajectory=_beyond(NAMES), plant=dict(initial_positions=NEAR_STOPS)),
+    "end stops, pdg, delay": dict(trajectory=_beyond(NAMES), controller=dict(control_law="pdg"),
+                                  plant=dict(initial_positions=NEAR_STOPS, mode="realtime")),
+    "end stops, hold continuous": dict(trajectory=_beyond(NAMES), hold="continuous",
+                                       plant=dict(initial_positions=NEAR_STOPS)),
+    "frozen, then resumed": dict(trajectory=_fast(NAMES),
+                                 plant=dict(divergence_velocity_factor=1.2)),
+    "frozen, then resumed, hold continuous": dict(
+        trajectory=_fast(NAMES), hold="continuous", plant=dict(divergence_velocity_factor=1.2)),
 }
 
 
@@ -134,13 +166,25 @@ def _assert_equal(fast_run, reference):
 def test_compiled_loop_equals_the_python_loop(case):
     reference = _run("python", case)
     fast_run = _run("compiled", case)
-    assert reference.divergence is None and fast_run.divergence is None
+    frozen = case.startswith("frozen")
+    assert (reference.divergence is None and fast_run.divergence is None) != frozen
     # the states at t = 0 .. 0.7 s, as the simulator node publishes them
     rate = CASES[case].get("plant", {}).get("rate_hz", 1000.0)
     assert len(reference.t) == int(round(0.7 * rate)) + 1
     _assert_equal(fast_run, reference)
+    assert fast_run.frozen == reference.frozen
     # the run must be one where the feature acts: the arm moves and the torques are not zero
     assert np.max(np.abs(reference.tau_applied)) > 0.1
+    if case.startswith("end stops"):  # pressed against the stops, at them exactly
+        for j, limit in ((0, 3.05), (2, 3.05), (4, -3.05)):
+            assert np.any(reference.q[:, j] == limit), j
+        assert np.all(np.abs(reference.q) <= 3.05)
+    if frozen:  # refused steps, then the plant moved on
+        assert str(fast_run.divergence) == str(reference.divergence)
+        assert reference.frozen > 0
+        stuck = np.all(np.diff(reference.q, axis=0) == 0.0, axis=1)
+        assert stuck.sum() == reference.frozen and not stuck[-100:].any()
+        assert np.all(np.abs(reference.qd[:, 5]) <= 3.6)
 
 
 def test_saturation_is_reached_in_its_case():
@@ -172,11 +216,11 @@ def test_the_noise_generator_advances_by_the_steps_the_loop_ran(rate_hz, kv, dur
     np.testing.assert_array_equal(d.torque(10.0), fresh.torque(10.0))
 
 
-def _diverging(engine, mode="lockstep"):
+def _diverging(engine, mode="lockstep", on_divergence="exit"):
     """PD+G with Kv T / B_ii far beyond 2 at 100 Hz: the sampled loop blows up."""
     plant = PlantSettings(ROBOT, rate_hz=100.0, duration=5.0, initial_positions=Q0, mode=mode,
                           disturbance_type="noise", disturbance_magnitude=np.full(6, 0.5),
-                          disturbance_seed=5)
+                          disturbance_seed=5, on_divergence=on_divergence)
     told = ControllerSettings(ROBOT, control_law="pdg", kp=np.full(6, 900.0),
                               kv=np.full(6, 600.0))
     return run_closed_loop(LoopSettings(plant, told), _step(NAMES), engine=engine)
@@ -195,6 +239,21 @@ def test_divergence_ends_both_loops_at_the_same_step_with_the_same_error(mode):
     _assert_equal(fast_run, reference)
 
 
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"], ids=["lockstep", "delay"])
+def test_a_freeze_holds_both_loops_alike_to_the_end(mode):
+    reference = _diverging("python", mode, "freeze")
+    fast_run = _diverging("compiled", mode, "freeze")
+    assert str(fast_run.divergence) == str(reference.divergence)
+    assert len(reference.t) == 501 and fast_run.frozen == reference.frozen > 0
+    _assert_equal(fast_run, reference)
+    exits = _diverging("python", mode, "exit")  # the same first refusal ends that run
+    assert str(exits.divergence) == str(reference.divergence)
+    # frozen: the state held, nothing applied
+    first = len(exits.t) - 1
+    np.testing.assert_array_equal(reference.q[first + 1], reference.q[first])
+    np.testing.assert_array_equal(reference.tau_applied[first], np.zeros(6))
+
+
 def test_non_finite_state_divergence_has_the_same_message():
     """Velocities so large the first step overflows (their Coriolis terms, qd^2, pass the
     largest double) under PD+G, whose command stays finite: 'state is not finite' from
@@ -202,7 +261,7 @@ def test_non_finite_state_divergence_has_the_same_message():
     messages = []
     for engine in ("python", "compiled"):
         plant = PlantSettings(ROBOT, duration=0.01, initial_positions=Q0,
-                              initial_velocities=np.full(6, 1e200))
+                              initial_velocities=np.full(6, 1e200), on_divergence="exit")
         run = run_closed_loop(LoopSettings(plant, ControllerSettings(ROBOT, control_law="pdg")),
                               _step(NAMES), engine=engine)
         messages.append(str(run.divergence))

@@ -59,7 +59,7 @@ NODE_CORES = textwrap.dedent('''
     from numba.core.registry import CPUDispatcher
     from arm_model import Robot, fast, jitcache
     from arm_model.warmup import KERNELS
-    from arm_sim import integrate
+    from arm_sim import integrate, stops
     from arm_sim.warmup import PLANT
     from arm_control.controller import Controller
     from arm_control.laws import sampled_pd_bounds, unstable_joints
@@ -74,6 +74,9 @@ NODE_CORES = textwrap.dedent('''
     plant = Plant(robot, scenario.initial_positions)         # the simulator: start, steps
     for _ in range(3):
         plant.step(np.asarray([0.5, -1.0, 2.0, 0.1, 0.2, 0.3]))
+    near = Plant(robot, [0.0, 0.0, 0.0, 0.0, 0.0, 3.049])  # the wrist into its end stop
+    near.step(np.asarray([0.0, 0.0, 0.0, 0.0, 0.0, 1000.0]))
+    assert near.stops[5] == 1
     zero = np.zeros(robot.n)                                 # the controller, both laws
     for law in ("ctc", "pdg"):
         controller = Controller(robot, law, [900.0] * 6, [60.0] * 6)
@@ -84,7 +87,7 @@ NODE_CORES = textwrap.dedent('''
         for k in range(3):
             controller.update(k / 1000.0, np.asarray(q.tolist())[np.arange(6)], qd)
     misses = {f"{module.__name__}.{name}": [str(s) for s in f.stats.cache_misses]
-              for module in (fast, integrate) for name, f in vars(module).items()
+              for module in (fast, integrate, stops) for name, f in vars(module).items()
               if isinstance(f, CPUDispatcher) and f.stats.cache_misses}
     print(json.dumps({"uncached": uncached, "misses": misses}))
 ''')

@@ -38,7 +38,7 @@ CASES = {
     (SIM, "integrator"): ({SIM: {"integrator": "dop853", "duration": 0.05}}, None),
     (SIM, "substeps"): ({SIM: {"substeps": 3}}, None),
     (SIM, "divergence_velocity_factor"): ({SIM: {"divergence_velocity_factor": 2.0}}, None),
-    (SIM, "on_divergence"): ({SIM: {"on_divergence": "freeze"}}, None),
+    (SIM, "on_divergence"): ({SIM: {"on_divergence": "exit"}}, None),
     (SIM, "disturbance_type"): ({SIM: {"disturbance_type": "step",
                                        "disturbance_magnitude": [1.0] * 6}}, None),
     (SIM, "disturbance_magnitude"): ({SIM: {"disturbance_type": "noise", "disturbance_magnitude":
