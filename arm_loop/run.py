@@ -40,8 +40,9 @@ class LoopResult:
     rad/s^2. q_final, qd_final: the state after the last step (at t = K / rate_hz, one period
     after the last row: the simulator node publishes the row at t = duration and stops).
     divergence: the first PlantDivergence, the step the plant refused, or None; frozen: the
-    periods it held its state (``on_divergence: freeze``, the run goes on; with ``exit`` the
-    run ends at the divergence, its last row that step's).
+    refused periods (``on_divergence: freeze``: the arm was stopped where it was, at rest,
+    and the run goes on; with ``exit`` the run ends at the divergence, its last row that
+    step's).
     """
 
     t: np.ndarray
@@ -111,8 +112,8 @@ def run_closed_loop(settings: LoopSettings, trajectory: JointTrajectory | None =
     nanosecond as a ROS stamp would be; 0 = the first state's time, as a trajectory stamped
     0 is followed), or None to hold the first measured position. Every state is answered in
     process, so the command-timeout policy never acts; a divergence is returned, not raised:
-    with ``on_divergence: freeze`` the run goes on with the plant frozen until a command keeps
-    it within bounds, as the simulator node does, with ``exit`` it ends there. With
+    with ``on_divergence: freeze`` the arm is stopped where it is at each refused step and the
+    run goes on, as the simulator node does; with ``exit`` it ends there. With
     ``plant.mode`` realtime each command acts one period late (zero torque over step 0), as
     the realtime mode does on an idle machine. engine: ``compiled`` (default; with
     ``dop853``, which only the Python loop has, the Python loop runs) or ``python``, the

@@ -55,7 +55,8 @@ class CompiledPlant(NamedTuple):
     bound: np.ndarray        # (n,) rad/s, |qd| beyond it is a divergence
     lower: np.ndarray        # (n,) rad, the lower end stops (-inf: none)
     upper: np.ndarray        # (n,) rad, the upper end stops (inf: none)
-    freeze: bool             # a refused step holds the state (on_divergence freeze), else ends
+    freeze: bool             # a refused step stops the arm where it is (on_divergence freeze),
+    #                          else the run ends there
     substeps: int            # RK4 steps per period
     dt: float                # s, the period
     disturbance: np.ndarray  # (steps, n) N m, d(t_k)
@@ -95,7 +96,7 @@ class Outcome(NamedTuple):
     q: float        # rad, its position after the refused step; N m, the command (_BAD_COMMAND)
     qd: float       # rad/s, its velocity after the refused step
     refused: int    # the step index k + 1 at the end of the first refused step (0: none)
-    frozen: int     # periods the plant held its state
+    frozen: int     # the refused periods (freeze: the arm stopped where it was)
 
 
 class Stages(NamedTuple):
@@ -253,8 +254,8 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
     (K, n)); ``delay`` 1 applies each command one period late, ``continuous`` re-evaluates
     the law at every RK4 stage.
 
-    Returns an Outcome; q, qd then hold the state after the last step taken (as the Plant
-    leaves it: a refused step is not taken).
+    Returns an Outcome; q, qd then hold the state the Plant would be left in (a refused step
+    is not taken; with ``freeze`` it leaves the arm at rest where it was).
     """
     n = q.shape[0]
     steps = times.shape[0] - 1
@@ -376,7 +377,8 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
             if not freeze:
                 return Outcome(k + 1, status, joint, bad_q, bad_qd, refused, frozen)
             frozen += 1
-            out_applied[k] = 0.0  # a frozen period applies nothing
+            out_applied[k] = 0.0  # a frozen period applies nothing, and leaves the arm at rest
+            qd[:] = 0.0
             continue
         q[:] = q_new
         qd[:] = qd_new
@@ -396,10 +398,11 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
 
     told_wrench: the FlangeWrench the controller's CTC is told of (None: none), which
     ``controller`` was built with (as ``run_closed_loop`` does). freeze: a step the plant
-    refuses holds the state and the run goes on (``on_divergence: freeze``), else the run ends
-    there. Returns (t (K,), rows: q, qd, tau_applied, tau_command, q_d, qd_d, qdd_d each (K, n),
-    q_final (n,), qd_final (n,), divergence: the first refused step's PlantDivergence or None,
-    frozen: the periods the plant held its state), K the steps done. Raises ValueError for a
+    refuses stops the arm where it is (at rest) and the run goes on (``on_divergence:
+    freeze``), else the run ends there. Returns (t (K,), rows: q, qd, tau_applied,
+    tau_command, q_d, qd_d, qdd_d each (K, n), q_final (n,), qd_final (n,), divergence: the
+    first refused step's PlantDivergence or None, frozen: the refused periods), K the steps
+    done. Raises ValueError for a
     non-finite command (as Plant.step does). The disturbance's generator advances by the draws
     the run used, as with the Python loop.
     """

@@ -29,8 +29,8 @@ DIVERGENCE_POLICIES = ("freeze", "exit")
 class StepOutcome:
     """One period: tau (n,) N m applied over it (zero over a frozen period; the refused
     torque when the run ends there, ``on_divergence: exit``); divergence: the PlantDivergence
-    that refused the period's step, else None; frozen: the plant held its state over the
-    period (``on_divergence: freeze``; with ``exit`` the run ends instead); saturated: the
+    that refused the period's step, else None; frozen: the plant was stopped where it was
+    instead (``on_divergence: freeze``; with ``exit`` the run ends there); saturated: the
     command was clipped at an effort limit; events: (level, text) lines to log, as a pacer's
     ``Period`` has them."""
 
@@ -39,6 +39,9 @@ class StepOutcome:
     saturated: bool = False
     frozen: bool = False
     events: tuple = ()
+
+
+SAY_FREEZE_EVERY = 1.0  # s of sim time: a refusal is said at most this often
 
 
 class SteppingPolicy:
@@ -50,11 +53,13 @@ class SteppingPolicy:
     lockstep) or 1 (over period k + 1, with zero torque over period 0, as the realtime mode on
     an idle machine). on_divergence: what a period whose step the plant refuses (its end state
     not finite, or a joint beyond its divergence bound: ``PlantDivergence``) does: ``freeze``
-    holds the state over that period (sim time goes on, nothing is applied) and tries the
-    command in force again the next period, so that the plant moves on with the first command
-    that keeps it within bounds; ``exit`` ends the run there. Counts the periods without an
-    answer (``timeouts``) and the frozen ones (``frozen``); ``divergence`` is the first
-    refusal. Says, once each, the start and the end of a freeze and each end stop a joint hits.
+    stops the arm where it is (``Plant.freeze``: the joints at rest, nothing applied, sim time
+    goes on), as a drive's overspeed trip with its brakes would, and the next period steps
+    from rest with the command then in force; ``exit`` ends the run there. Counts the periods
+    without an answer (``timeouts``) and the frozen ones (``frozen``); ``divergence`` is the
+    first refusal. Says the refusals (at most once a second of sim time, with their count),
+    when the plant moves again after more than one frozen period, and each end stop a joint
+    hits, once.
     """
 
     def __init__(self, plant: Plant, on_timeout: str = "hold", command_delay: int = 0,
@@ -75,9 +80,10 @@ class SteppingPolicy:
         self.command = np.zeros(n)   # the command in force, N m
         self._pending = np.zeros(n)  # with a delay: the command that acts next period
         self.timeouts = 0
-        self.frozen = 0              # periods the plant held its state
+        self.frozen = 0              # refused periods
         self.divergence: PlantDivergence | None = None
-        self._freeze = 0             # length of the current freeze, periods
+        self._run = 0                # consecutive frozen periods until now
+        self._said_at = -math.inf    # sim time a refusal was last said, s
         self._said_stops: set = set()  # (joint, side) said
 
     def step(self, answer: np.ndarray | None) -> StepOutcome:
@@ -113,21 +119,22 @@ class SteppingPolicy:
                 return StepOutcome(plant.last_tau, error, saturated,
                                    events=(("error", f"{error}; on_divergence = exit: the plant "
                                                      f"is stopped"),))
-            plant.hold()
+            plant.freeze()
             self.frozen += 1
-            self._freeze += 1
+            self._run += 1
             events = ()
-            if self._freeze == 1:
+            if t - self._said_at >= SAY_FREEZE_EVERY:
+                self._said_at = t
                 events = (("error", f"{error}; on_divergence = freeze: the step is refused and "
-                                    f"the state held, and each period tries the command in "
-                                    f"force again: the plant moves on with the first one that "
-                                    f"keeps it within bounds"),)
+                                    f"the arm stopped where it is, at rest; the next period "
+                                    f"steps from there ({self.frozen} refused periods so far, "
+                                    f"said at most once a second)"),)
             return StepOutcome(plant.last_tau, error, saturated, True, events)
         events = ()
-        if self._freeze:
-            events = (("info", f"plant resumed at t = {t:.6f} s after {self._freeze} frozen "
+        if self._run > 1:
+            events = (("info", f"plant moves again at t = {t:.6f} s after {self._run} frozen "
                                f"periods"),)
-            self._freeze = 0
+        self._run = 0
         if plant.stops.any():
             events += self._stop_events(plant.t)
         return StepOutcome(tau, None, saturated, False, events)

@@ -19,7 +19,7 @@ what is said about it, is the policy of ``arm_sim.loop`` (``LockstepPacer``,
 ``on_command_timeout``; a step the plant refuses, ``on_divergence``): this node only spins,
 steps, publishes and logs what they say. The node exits 0 once sim time reaches ``duration``
 (0 = forever), 1 at once on a divergence with ``on_divergence: exit``, 1 at the duration when
-the plant froze in the run (``on_divergence: freeze``: it stays up meanwhile), and 1 on a
+a step was refused in the run (``on_divergence: freeze``: it stays up meanwhile), and 1 on a
 timeout with ``stop_on_command_timeout``.
 """
 from __future__ import annotations
@@ -321,8 +321,8 @@ class Simulator(SuiteNode):
             self.log.info(self.stats.summary(self.plant.k, end - self.wall_start,
                                              self._controller_matched()))
         if self.policy.frozen:
-            self.log.error(f"the plant was frozen for {self.policy.frozen} periods of the run; "
-                           f"the first: {self.diverged}")
+            self.log.error(f"{self.policy.frozen} steps of the run were refused and the arm "
+                           f"stopped (on_divergence = freeze); the first: {self.diverged}")
             if self.loop_end is not None:  # the run reached its duration: it failed
                 return EXIT_FAILURE
         return code

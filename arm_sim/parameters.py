@@ -42,10 +42,10 @@ SCHEMA = (
           "diverged when |qd| exceeds this times the joint's velocity limit", low=1.0,
           low_open=True, loop=True),
     Param("on_divergence", "str", "freeze",
-          "a step that would take the state beyond the divergence bound or make it non-finite "
-          "is refused; then freeze (stay up, the state held, each period tries the command in "
-          "force again until one keeps the plant within bounds; exit 1 at the duration) | exit "
-          "(exit 1 at once)", choices=DIVERGENCE_POLICIES, loop=True),
+          "a step that would make the state non-finite or a joint pass the divergence bound is "
+          "refused; then freeze (stay up: the arm is stopped where it is, at rest, and the "
+          "next period steps from there; exit 1 at the duration) | exit (exit 1 at once)",
+          choices=DIVERGENCE_POLICIES, loop=True),
     Param("publish_tf", "bool", True,
           "publish /tf live (one transform per URDF joint, as robot_state_publisher) while "
           "someone reads it; needs tf2_msgs (a ROS 2 install), else said once and off"),

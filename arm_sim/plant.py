@@ -172,12 +172,13 @@ class Plant:
         self._commit(q, qd)
         return tau
 
-    def hold(self) -> None:
+    def freeze(self) -> None:
         """A period in which the plant does not move: sim time advances by one period, the
-        state stays as it is and the torque applied over it is zero (a refused step: see
-        ``arm_sim.loop.SteppingPolicy``)."""
+        joints stay where they are and come to rest (qd = 0), and the torque applied over it
+        is zero (a refused step: see ``arm_sim.loop.SteppingPolicy``)."""
         self.last_tau = np.zeros(self.robot.n)
         self.stops = np.zeros(self.robot.n, dtype=np.int8)
+        self.qd = np.zeros(self.robot.n)
         self.k += 1
 
     def step_continuous(self, law) -> np.ndarray:

@@ -106,10 +106,9 @@ arm_simulator:
     substeps: 1
     # diverged when |qd| exceeds this times the joint's velocity limit; (1, inf]
     divergence_velocity_factor: 10.0
-    # a step that would take the state beyond the divergence bound or make it non-finite is
-    #   refused; then freeze (stay up, the state held, each period tries the command in force
-    #   again until one keeps the plant within bounds; exit 1 at the duration) | exit (exit 1 at
-    #   once)
+    # a step that would make the state non-finite or a joint pass the divergence bound is
+    #   refused; then freeze (stay up: the arm is stopped where it is, at rest, and the next
+    #   period steps from there; exit 1 at the duration) | exit (exit 1 at once)
     on_divergence: freeze
     # publish /tf live (one transform per URDF joint, as robot_state_publisher) while someone
     #   reads it; needs tf2_msgs (a ROS 2 install), else said once and off

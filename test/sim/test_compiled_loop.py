@@ -58,8 +58,8 @@ def _beyond(names):
 
 def _fast(names):
     """Out and back in 0.6 s, joint6 at up to 5.2 rad/s: beyond the divergence bound of a
-    factor of 1.2 (3.6 rad/s). A plant that refuses those steps freezes, and moves on once the
-    reference comes back towards where it stands."""
+    factor of 1.2 (3.6 rad/s). A plant that refuses those steps is stopped where it is each
+    time, and the controller takes it on from rest."""
     times = np.linspace(0.0, 0.6, 13)
     w = 2.0 * np.pi / 0.6
     amplitude = np.array([0.2, 0.2, 0.2, 0.2, 0.2, 1.0])
@@ -179,11 +179,12 @@ def test_compiled_loop_equals_the_python_loop(case):
         for j, limit in ((0, 3.05), (2, 3.05), (4, -3.05)):
             assert np.any(reference.q[:, j] == limit), j
         assert np.all(np.abs(reference.q) <= 3.05)
-    if frozen:  # refused steps, then the plant moved on
+    if frozen:  # refused steps, each stopping the arm where it was, then it moved on
         assert str(fast_run.divergence) == str(reference.divergence)
         assert reference.frozen > 0
-        stuck = np.all(np.diff(reference.q, axis=0) == 0.0, axis=1)
-        assert stuck.sum() == reference.frozen and not stuck[-100:].any()
+        stopped = (np.all(np.diff(reference.q, axis=0) == 0.0, axis=1)
+                   & np.all(reference.qd[1:] == 0.0, axis=1))
+        assert stopped.sum() == reference.frozen and not stopped[-100:].any()
         assert np.all(np.abs(reference.qd[:, 5]) <= 3.6)
 
 
@@ -248,9 +249,10 @@ def test_a_freeze_holds_both_loops_alike_to_the_end(mode):
     _assert_equal(fast_run, reference)
     exits = _diverging("python", mode, "exit")  # the same first refusal ends that run
     assert str(exits.divergence) == str(reference.divergence)
-    # frozen: the state held, nothing applied
+    # frozen: the arm stopped where it was, nothing applied
     first = len(exits.t) - 1
     np.testing.assert_array_equal(reference.q[first + 1], reference.q[first])
+    np.testing.assert_array_equal(reference.qd[first + 1], np.zeros(6))
     np.testing.assert_array_equal(reference.tau_applied[first], np.zeros(6))
 
 

@@ -101,34 +101,35 @@ def test_the_default_robot_clips_an_absurd_command_at_its_limits(robot):
     assert not plant.saturates(np.full(6, 942.5))  # the most the paper's step asks: unclipped
 
 
-def test_a_held_limit_torque_freezes_the_plant_then_a_sane_command_moves_it_on(robot):
-    # 1000 N m held on the wrist (B_66 ~ 0.1 kg m^2): ~1e4 rad/s^2, past the 30 rad/s bound in
-    # a few periods. The step that would pass it is refused and the state held, period after
-    # period, while the command stays; zero torque then lets the wrist coast into its stop.
+def test_a_held_limit_torque_stops_the_arm_at_each_refused_step_until_the_wrist_rests_at_its_stop(
+        robot):
+    # 1e300 N m held on the wrist, clipped at 1000 N m: B_66 ~ 0.1 kg m^2, ~1e4 rad/s^2, past
+    # the 30 rad/s bound in a few periods. The step that would pass it is refused and the arm
+    # stopped where it is; the next period steps from rest, so the wrist works its way to its
+    # upper stop, where the torque holds it.
     plant = Plant(robot, np.zeros(6))
     policy = SteppingPolicy(plant, on_divergence="freeze")
     held = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1e300])
-    outcomes = [policy.step(held) for _ in range(20)]
-    first = next(k for k, o in enumerate(outcomes) if o.frozen)
-    assert 2 <= first <= 5
-    q, qd = plant.q.copy(), plant.qd.copy()
-    assert 25.0 < qd[5] <= 30.0 and plant.k == 20
-    assert all(o.frozen and o.divergence is not None for o in outcomes[first:])
-    assert all(o.tau.tolist() == [0.0] * 6 for o in outcomes[first:])     # nothing applied
-    assert all(o.tau[5] == 1000.0 and o.saturated for o in outcomes[:first])
-    assert policy.frozen == 20 - first and policy.divergence.joint == "joint6"
-    said = [text for o in outcomes for _, text in o.events]
-    assert len(said) == 1 and "on_divergence = freeze" in said[0], said
-    np.testing.assert_array_equal(plant.q, q)
-    np.testing.assert_array_equal(plant.qd, qd)
-    resumed = policy.step(np.zeros(6))
-    assert not resumed.frozen and "plant resumed at t = 0.020000 s after" in \
-        resumed.events[0][1]
     said = []
-    for _ in range(200):
-        said += [text for _, text in policy.step(np.zeros(6)).events]
-    assert plant.q[5] == 3.05 and plant.qd[5] == 0.0
+    for k in range(1000):
+        q = plant.q.copy()
+        out = policy.step(held)
+        said += [text for _, text in out.events]
+        if out.frozen:
+            assert out.divergence is not None and out.tau.tolist() == [0.0] * 6
+            np.testing.assert_array_equal(plant.q, q)
+            assert plant.qd.tolist() == [0.0] * 6
+        else:
+            assert out.saturated and out.tau[5] == 1000.0  # the command, clipped
+        assert np.all(np.abs(plant.qd) <= 30.0) and np.all(np.abs(plant.q) <= 3.05)
+        if k == 3:  # 10, 20, 29.97 rad/s, then 39.97: refused
+            assert policy.frozen == 1 and policy.divergence.joint == "joint6"
+    assert 20 < policy.frozen < 200
+    refusals = [x for x in said if "on_divergence = freeze" in x]
+    assert len(refusals) == 1 and "joint6 velocity" in refusals[0], said  # 1 s: said once
     assert sum("joint6 hit its upper end stop at 3.05 rad" in x for x in said) == 1, said
+    for _ in range(100):
+        assert not policy.step(held).frozen and plant.q[5] == 3.05 and plant.qd[5] == 0.0
 
 
 def test_on_divergence_exit_ends_the_run_at_the_refused_step(robot):
