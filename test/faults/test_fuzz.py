@@ -29,10 +29,13 @@ FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
                 suppress_health_check=list(HealthCheck))
 
 
-@pytest.fixture
-def limited_robot(tmp_path):
-    """The default arm with effort limits, so saturation is part of every answer."""
-    path = effort_limited_description(tmp_path, EFFORT)
+@pytest.fixture(params=["default", "limited"])
+def limited_robot(request, tmp_path):
+    """The default arm (1000 N m on every joint), and with the lower limits EFFORT, so that
+    saturation is part of almost every answer."""
+    from arm_model import config_file
+    path = config_file("robot.yaml") if request.param == "default" else \
+        effort_limited_description(tmp_path, EFFORT)
     return path, Robot.from_yaml(path)
 
 
@@ -356,6 +359,67 @@ def test_simulator_commands_fuzzed(launch, probe, robot, tmp_path):
     report = json.loads(stats.read_text())
     assert report["rejected"] == sent["bad"] and report["timeouts"] == 0
     assert "Traceback" not in log_text(simulator)
+
+
+@st.composite
+def absurd_commands(draw):
+    """1 to 3 commands the simulator must take: six finite torques, any size."""
+    finite = st.one_of(st.floats(-4.0, 4.0), st.sampled_from([1e300, -1e300, 1e10, -999.0]),
+                       st.floats(allow_nan=False, allow_infinity=False))
+    return [draw(st.lists(finite, min_size=6, max_size=6)) for _ in range(draw(st.integers(1, 3)))]
+
+
+@pytest.mark.timeout(120)
+def test_simulator_absurd_commands_fuzzed(launch, probe, robot):
+    # The default robot: each valid command, however large, is applied clipped at the
+    # 1000 N m limits (computed here), or its step is refused and the arm stopped where it
+    # was (at rest); the simulator lives, its state stays finite, within the divergence bound
+    # and within the joints' end stops, and a sane command after is served.
+    states = probe.record(contract.JOINT_STATES.name, JointState)
+    commands = probe.publisher(contract.COMMANDS.name, Float64MultiArray)
+    q0 = np.array([0.0, 0.3, -0.2, 0.0, 0.4, 0.0])
+    simulator = launch("simulator", parameters={"initial_positions": q0.tolist(),
+                                                "command_timeout": 10.0})
+    assert probe.spin_until(lambda: states, START_TIMEOUT), simulator.log_tail()
+    limits = robot.effort_limits
+    seen = {"clipped": 0, "refused": 0}
+
+    def latest():
+        return max(states, key=stamp_ns)
+
+    def answer(values):
+        """Send one command; the state it led to, checked against what it must be."""
+        before = latest()
+        k = stamp_ns(before)
+        commands.publish(probe.command(values))
+        assert probe.spin_until(lambda: stamp_ns(latest()) > k, 10.0), simulator.log_tail()
+        after = latest()
+        assert stamp_ns(after) == k + MS
+        effort, q, qd = np.array(after.effort), np.array(after.position), np.array(after.velocity)
+        assert np.isfinite(q).all() and np.isfinite(qd).all()
+        assert np.abs(qd).max() <= 30.0 and np.abs(q).max() <= 3.05
+        if np.array_equal(effort, np.clip(values, -limits, limits)):
+            seen["clipped"] += np.abs(values).max() > 1000.0
+        else:
+            assert not effort.any() and not qd.any(), (values, effort)
+            np.testing.assert_array_equal(q, before.position)
+            seen["refused"] += 1
+        return after
+
+    @FUZZ
+    @given(absurd_commands())
+    def check(batch):
+        for values in batch:
+            answer(values)
+        answer(robot.gravity(np.array(latest().position)) + 0.1)
+        assert simulator.poll() is None, simulator.log_tail()
+
+    check()
+    assert seen["clipped"] >= 10 and seen["refused"] >= 1, seen
+    log = log_text(simulator)
+    assert "command saturated: " in log and "on_divergence = freeze" in log
+    simulator.signal(__import__("signal").SIGINT)
+    assert_clean_exit(simulator)
 
 
 # -- the planner: nav_msgs/Path replan requests, and the /joint_states a replan starts from --

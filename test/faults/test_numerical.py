@@ -155,14 +155,18 @@ def test_huge_accelerations_saturate_at_the_effort_limits_and_are_reported(launc
 @pytest.mark.timeout(120)
 def test_divergence_in_a_run_is_reported_and_every_node_stops(tmp_path, ros_domain):
     # PD+G with Kv T / B_66 far past the sampled bound: the wrist diverges; the simulator
-    # detects it, names joint and time and exits 1; the run fails with that line
+    # refuses each step that would pass the divergence bound, names joint and time, goes on
+    # to the run's end and exits 1; the run fails with that line. Without effort limits: at
+    # the default robot's 1000 N m the unstable wrist chatters between them instead
     gains = yaml.safe_load(config_file("gains.yaml").read_text())
     gains["arm_controller"]["ros__parameters"]["kv"] = [60.0] * 5 + [2000.0]
     path = tmp_path / "gains.yaml"
     path.write_text(yaml.safe_dump(gains))
+    unlimited = effort_limited_description(tmp_path, [None] * 6)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     result = _cli("run", "--scenario", "step", "--controller", "pdg", "--gains", str(path),
-                  "--out", str(tmp_path / "run"), "--quiet", "--no-plots", env=env)
+                  "--robot", str(unlimited), "--out", str(tmp_path / "run"), "--quiet",
+                  "--no-plots", env=env)
     assert result.returncode == 1, result.stderr
     assert "simulator exited with code 1" in result.stderr
     assert "plant diverged at t = " in result.stderr and "joint6" in result.stderr

@@ -80,26 +80,37 @@ def test_lockstep_timeout_policy(launch, probe):
 
 
 def test_divergence_stops_the_plant_naming_joint_and_time(launch, probe):
-    # the probe answers every state with a torque no joint can take
-    probe.record(contract.JOINT_STATES.name, JointState)
+    # the probe answers every state with a torque no joint can take: clipped at joint6's
+    # 1000 N m, it passes the wrist's divergence bound within the first 10 ms period
+    states = probe.record(contract.JOINT_STATES.name, JointState)
     commands = probe.publisher(COMMANDS, Float64MultiArray)
     huge = probe.command([0.0, 0.0, 0.0, 0.0, 0.0, 1.0e4])
     probe.node.create_subscription(JointState, contract.JOINT_STATES.name,
                                    lambda _msg: commands.publish(huge),
                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    exits = launch("simulator", name="exits", parameters={"rate_hz": 100.0, "duration": 1.0})
+    exits = launch("simulator", name="exits", parameters={"rate_hz": 100.0, "duration": 1.0,
+                                                          "on_divergence": "exit"})
     probe.spin_until(lambda: exits.poll() is not None, START_TIMEOUT)
     assert exits.wait(1.0) == 1
     log = log_text(exits)
     assert "plant diverged at t = 0.010000 s: joint6 velocity" in log, log
+    assert "on_divergence = exit: the plant is stopped" in log
     assert "Traceback" not in log
-    freezes = launch("simulator", name="freezes", parameters={"rate_hz": 100.0, "duration": 1.0,
-                                                              "on_divergence": "freeze"})
-    assert probe.spin_until(lambda: "plant diverged" in log_text(freezes), START_TIMEOUT)
-    probe.spin_for(0.3)
-    assert freezes.poll() is None                 # stays up, publishing nothing more
-    freezes.signal(signal.SIGTERM)
-    assert_clean_exit(freezes)
+    # freeze (the default): each period's step is refused, the arm held where it is, at rest,
+    # and the simulator goes on to its duration, then says the run failed (exit 1)
+    states.clear()
+    freezes = launch("simulator", name="freezes", parameters={"rate_hz": 100.0,
+                                                              "duration": 1.0})
+    probe.spin_until(lambda: freezes.poll() is not None, START_TIMEOUT)
+    assert freezes.wait(1.0) == 1
+    log = log_text(freezes)
+    assert "plant diverged at t = 0.010000 s: joint6 velocity" in log, log
+    assert "on_divergence = freeze: the step is refused and the arm stopped where it is" in log
+    assert "100 steps of the run were refused and the arm stopped" in log, log
+    assert "duration reached" in log and "Traceback" not in log
+    assert probe.wait_for_stamp(states, 1_000_000_000)
+    q0 = states[0].position
+    assert all(m.position == q0 and not any(m.velocity) for m in states)
 
 
 def test_sigint_ends_a_waiting_simulator_cleanly(launch, probe):
