@@ -212,8 +212,9 @@ def loop_bits(old_compiled, cases) -> list[tuple[str, int, int, bool]]:
             plant, controller = make()
             results.append(module.run_loop(plant, controller, steps, **(
                 keywords if module is old_compiled else _told(keywords, plant))))
+        # today's run_loop also returns the refused (frozen) periods, which the base has not
         (t_old, rows_old, q_old, qd_old, div_old), (t_new, rows_new, q_new, qd_new, div_new) = \
-            results
+            results[0], results[1][:5]
         pairs = [(t_old, t_new), (q_old, q_new), (qd_old, qd_new),
                  *zip(rows_old, rows_new, strict=True)]
         differ = sum(_differing(a, b) for a, b in pairs)
