@@ -32,14 +32,17 @@ wrench, payload and ``wrench`` together); ``wrench`` (6 values, N and N m, base 
 environment); ``disturbance`` (none | step | sine | noise) with ``disturbance_magnitude``
 (N m, std dev for noise; scalar or per joint), ``disturbance_frequency`` (Hz),
 ``disturbance_start`` (s), ``disturbance_seed``; ``viscous``, ``coulomb`` (the plant's friction,
-N m s/rad and N m, scalar or per joint; the controller's model keeps its own).
+N m s/rad and N m, scalar or per joint; the controller's model keeps its own);
+``effort_limits`` (true: the robot descriptions' effort limits, false: none on the plant nor
+on the controller's model, the loop as the paper's model has it).
 
 Each row: one column per grid or sample axis, ``run_index`` (position in the expansion),
 ``run_key`` (a hash of the run's full settings), ``steps``, ``wall_s`` (the closed loop's own
 wall time), ``diverged``, ``diverged_at_s``, per joint ``rms_deg_<joint>``, ``max_deg_<joint>``,
 ``final_deg_<joint>``, ``max_torque_<joint>``, the flange errors ``flange_position_rms_m``,
 ``flange_position_max_m``, ``flange_orientation_rms_deg``, ``flange_orientation_max_deg``, and
-``error`` (empty, the divergence, or the exception that ended the run).
+``error`` (empty, the divergence, or the exception that ended the run). A run ends at its
+first divergence (the plant's ``on_divergence: exit``), where a node would freeze.
 """
 from arm_sweep.cluster import SPEC, SweepSummary, group_runs, local_cluster, report, sweep
 from arm_sweep.runs import Run, build, gains_of, run_key, run_one
