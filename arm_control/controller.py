@@ -4,7 +4,8 @@
 came from. Before any trajectory it holds the first position it measured (at rest). A
 trajectory is given with the absolute sim time of its time zero (``start``, s), with
 joint_trajectory_controller's semantics: start 0 means "now" (the latest state's time, or
-the next one's when none came yet); a trajectory whose end is already past is rejected; one
+the next one's when none came yet); a trajectory whose end is already past is rejected, and so
+is one that starts more than STAMP_HORIZON after now (a stamp of another clock); one
 that started in the past is followed from its current sample, with a warning; when its first
 point lies after its time zero, the measured state is put before it (JTC does the same), so
 the arm moves there from where it is. It replaces the current one whole (no splicing as JTC
@@ -22,6 +23,10 @@ from arm_control.laws import (KP_PAPER, KV_PAPER, LAWS, GainError, computed_torq
 from arm_control.reference import JointTrajectory, TrajectoryError
 
 START_POLICIES = ("accept", "reject")
+# s: the farthest after the current sim time a trajectory's stamp may lie. Farther, it cannot
+# be meant for this clock: a wall-clock stamp (ros2 topic pub's "now", time.time()) is decades
+# ahead of a simulation's time and would park the trajectory for as long.
+STAMP_HORIZON = 3600.0
 
 
 def stamp_seconds(sec: int, nanosec: int) -> float:
@@ -133,7 +138,7 @@ class Controller:
         now: sim time s of the latest measured state (None: none yet, then "now" is the next
         update's time); q rad, qd rad/s (n,): that state. Raises TrajectoryError (the current
         trajectory stays) for unknown or missing joints, a trajectory that ends before ``now``,
-        or a first point farther than start_tolerance from the measured ``q`` when the policy
+        one that starts more than STAMP_HORIZON s after ``now``, or a first point farther than start_tolerance from the measured ``q`` when the policy
         is ``reject``; returns a warning text when it is far and accepted, or started in the
         past.
         """
@@ -143,6 +148,12 @@ class Controller:
         warnings = []
         if start == 0.0 and now is not None:
             start = now
+        elif now is not None and start - now > STAMP_HORIZON:
+            raise TrajectoryError(
+                f"header.stamp: sim time {start:.6f} s is {start - now:.6g} s after the current "
+                f"sim time {now:.6f} s, more than the {STAMP_HORIZON:g} s a stamp of this clock "
+                f"may lie ahead: a wall-clock stamp? (stamps are sim time, as /clock and "
+                f"/joint_states carry it; stamp 0 = start now)")
         elif now is not None and start < now:
             end = start + trajectory.duration
             if end < now:

@@ -6,8 +6,11 @@ is true and someone reads them, the three controller_state JointStates stamped w
 state's sim time (topics and QoS: ``arm_ros.contract``; parameters: ``arm_control.parameters``).
 
 A trajectory's header.stamp is its time zero in sim time, as joint_trajectory_controller
-reads it: 0 = now; one that ends before the current sim time is rejected, one that started
-earlier is followed from its current sample (with a warning). kp, kv, control_law,
+reads it: 0 = now; one that ends before the current sim time is rejected, and so is one
+stamped more than an hour after it (another clock's time: a wall-clock stamp), both times
+said; one that started earlier is followed from its current sample (with a warning). The
+current sim time is the latest state's stamp: a trajectory stamped other than 0 that comes
+before any state waits for the first one to be checked. kp, kv, control_law,
 gravity_compensation and publish_state may change at run time; a change is checked as at
 start and refused, old values kept, when the sampled loop would diverge. Commands only ever
 answer states: without a valid state for ``state_timeout`` s the controller says once that
@@ -85,6 +88,7 @@ class ControllerNode(SuiteNode):
             if v["on_sampling_bound"] == "refuse":
                 raise StartupError(text)
             self.log.warning(text)
+        self.early = None  # a stamped trajectory that came before any state
         self._topics(robot.n)
 
     def _topics(self, n: int) -> None:
@@ -164,6 +168,9 @@ class ControllerNode(SuiteNode):
         self.q, self.qd, self.measured = q, qd, True
         self.now = messages.seconds(stamp)
         self.state_at = time.monotonic()
+        if self.early is not None:
+            early, self.early = self.early, None
+            self._on_trajectory(early)
         if self.states_lost:
             self.states_lost = False
             self.log.info(f"/joint_states again at sim time {self.now:.9f} s: commanding")
@@ -222,6 +229,15 @@ class ControllerNode(SuiteNode):
                             f"{self.saturated} saturated commands so far", key="saturated")
 
     def _on_trajectory(self, msg):
+        if self.now is None and (msg.header.stamp.sec or msg.header.stamp.nanosec):
+            # its stamp can only be checked against a sim time, which the first state brings
+            if self.early is None:
+                self.log.info(f"{contract.TRAJECTORY.name}: stamped "
+                              f"{messages.seconds(msg.header.stamp):.6f} s before any "
+                              f"{contract.JOINT_STATES.name}: checked against the first state's "
+                              f"sim time")
+            self.early = msg
+            return
         try:
             trajectory, start = trajectory_from_msg(msg)
             warning = self.core.set_trajectory(trajectory, start,

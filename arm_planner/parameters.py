@@ -1,4 +1,5 @@
 """``arm_planner``'s parameters: the schema the node declares, validates and documents."""
+from arm_control.controller import STAMP_HORIZON
 from arm_planner.spline import SPLINE_TYPES
 from arm_ros.params import READERS, Param
 
@@ -13,10 +14,12 @@ SCHEMA = (
     Param("robot_description_file", "str", "", "robot YAML; '' = config/robot.yaml", loop=True, follows="arm_controller.robot_description_file"),
     Param("start_delay", "float", 0.0,
           "the scenario's time zero: its trajectory's header.stamp (0 = start on receipt, as "
-          "joint_trajectory_controller)", unit="s", low=0.0, loop=True),
+          "joint_trajectory_controller); the controller rejects a stamp more than "
+          f"{STAMP_HORIZON:g} s after its sim time", unit="s", low=0.0, high=STAMP_HORIZON,
+          loop=True),
     Param("replan_lead", "float", 0.1,
           "a replan starts this long after the /joint_states stamp it plans from", unit="s",
-          low=0.0),
+          low=0.0, high=STAMP_HORIZON),
     Param("state_timeout", "float", 1.0,
           "a replan waits this long for /joint_states, then is rejected", unit="s", low=0.0,
           low_open=True),

@@ -16,9 +16,10 @@ arm_planner:
     # robot YAML; '' = config/robot.yaml
     robot_description_file: ""
     # the scenario's time zero: its trajectory's header.stamp (0 = start on receipt, as
-    #   joint_trajectory_controller); [s]; [0, inf]
+    #   joint_trajectory_controller); the controller rejects a stamp more than 3600 s after its
+    #   sim time; [s]; [0, 3600]
     start_delay: 0.0
-    # a replan starts this long after the /joint_states stamp it plans from; [s]; [0, inf]
+    # a replan starts this long after the /joint_states stamp it plans from; [s]; [0, 3600]
     replan_lead: 0.1
     # a replan waits this long for /joint_states, then is rejected; [s]; (0, inf]
     state_timeout: 1.0

@@ -254,6 +254,29 @@ def test_far_first_point_is_flagged_or_rejected(robot):
     assert strict.trajectory is None
 
 
+def test_a_stamp_more_than_an_hour_ahead_is_rejected_naming_both_times(robot):
+    # issue 18.4: a wall-clock stamp (ros2 topic pub's "now") was followed from sim time
+    # 1797472313.566157 s, decades after the simulation's 12.5 s
+    controller = Controller(robot)
+    q = np.zeros(6)
+    now = 12.5
+    controller.update(now, q, q)
+    wall = 1797472313.566157
+    from_here = JointTrajectory(robot.joint_names, [0.0, 1.0], [q, TARGET])
+    with pytest.raises(TrajectoryError, match=r"header\.stamp: sim time 1797472313\.566157 s is "
+                       r"1\.79747e\+09 s after the current sim time 12\.500000 s, more than the "
+                       r"3600 s"):
+        controller.set_trajectory(from_here, wall, q, now)
+    assert controller.trajectory is None  # the held position stays the reference
+    np.testing.assert_array_equal(controller.reference(now)[0], q)
+    # the horizon itself is still this clock's; a microsecond beyond it is not
+    assert controller.set_trajectory(from_here, now + 3600.0, q, now) is None
+    assert controller.start == now + 3600.0
+    with pytest.raises(TrajectoryError, match="more than the 3600 s"):
+        controller.set_trajectory(from_here, now + 3600.000001, q, now)
+    assert controller.start == now + 3600.0  # the accepted one stays
+
+
 def test_trajectory_joints_are_matched_by_name(robot):
     names = robot.joint_names
     shuffled = JointTrajectory(names[::-1], [0.0], [TARGET[::-1]])
