@@ -1,7 +1,7 @@
 """``arm_recorder``'s parameters: the schema the node declares, validates and documents.
-None can change at run time. ROS-free, like the other nodes' schemas."""
+None can change at run time but rclpy's use_sim_time. ROS-free, like the other nodes' schemas."""
 from arm_ros import contract
-from arm_ros.params import Param
+from arm_ros.params import Param, use_sim_time
 
 SCHEMA = (
     Param("topics", "str[]", [t.name for t in contract.RECORDED],
@@ -18,4 +18,6 @@ SCHEMA = (
           low_open=True),
     Param("robot_description_file", "str", "",
           "the plant's robot YAML, whose URDF joints /tf carries; '' = config/robot.yaml"),
+    use_sim_time("the clock of the bag's log times: false = the wall clock when the recorder "
+                 "took each message, true = the latest /clock (0 before the first)"),
 )

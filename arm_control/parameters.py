@@ -1,7 +1,7 @@
 """``arm_controller``'s parameters: the schema the node declares, validates and documents."""
 from arm_control.controller import START_POLICIES
 from arm_control.laws import KP_MAX, KP_PAPER, KV_MAX, KV_PAPER, LAWS, MODES
-from arm_ros.params import READERS, Param
+from arm_ros.params import READERS, Param, use_sim_time
 
 JOINTS = [f"joint{i}" for i in range(1, 7)]
 BOUND_POLICIES = ("warn", "refuse")
@@ -54,4 +54,6 @@ SCHEMA = (
           length=6, loop=True),
     Param("wrench_start", "float", 0.0, "sim time the told wrench starts", unit="s", low=0.0, loop=True),
     Param("wrench_stop", "float", 0.0, "sim time it stops (0 = never)", unit="s", low=0.0, loop=True),
+    use_sim_time("the controller takes sim time from the states' stamps, and state_timeout is "
+                 "wall time, either way"),
 )

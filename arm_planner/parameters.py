@@ -1,7 +1,7 @@
 """``arm_planner``'s parameters: the schema the node declares, validates and documents."""
 from arm_control.controller import STAMP_HORIZON
 from arm_planner.spline import SPLINE_TYPES
-from arm_ros.params import READERS, Param
+from arm_ros.params import READERS, Param, use_sim_time
 
 SCHEMA = (
     Param("scenario_file", "str", "scenarios/pick_place.yaml",
@@ -26,4 +26,6 @@ SCHEMA = (
     Param("wait_for_readers", "str[]", [],
           "publish the scenario once these nodes (a recorder) read the trajectory and the "
           "planned path ([] = at once)", **READERS),
+    use_sim_time("it stamps trajectories with the states' sim time, and waits (wait_for_readers, "
+                 "state_timeout) on the wall clock, either way"),
 )

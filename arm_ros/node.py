@@ -10,6 +10,7 @@ script is ``main = entry_point(TheNode)``.
 """
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import time
@@ -28,7 +29,7 @@ from arm_model import Robot
 from arm_model.paths import ConfigFileNotFound, resolve_config_path
 from arm_ros.contract import Topic
 from arm_ros.transport import use_fastdds_profile
-from arm_ros.params import Param, ParameterError, Schema
+from arm_ros.params import ROS_DECLARED, Param, ParameterError, Schema
 from arm_ros.qos import reader_qos, writer_qos
 
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
@@ -89,12 +90,16 @@ def declare_schema(node, schema: Schema) -> dict:
 
     Every parameter ends up *set* (so ``ros2 param dump`` round-trips): an empty-list default
     cannot carry its array type in rclpy, so it is declared by type and then set to [].
+    One that rclpy has declared already (``ROS_DECLARED``: use_sim_time) gets its descriptor.
     """
     values = {}
     for param in schema:
         final = descriptor(param)
         try:
-            if param.is_array and not param.default:
+            if node.has_parameter(param.name):
+                value = node.get_parameter(param.name).value
+                node.set_descriptor(param.name, final)
+            elif param.is_array and not param.default:
                 writable = ParameterDescriptor(name=param.name, type=final.type,
                                                description=final.description)
                 value = node.declare_parameter(param.name, _TYPES[param.kind], writable).value
@@ -115,6 +120,15 @@ def declare_schema(node, schema: Schema) -> dict:
         except ParameterError as error:
             raise StartupError(str(error)) from None
     return values
+
+
+def _ros_declared_type_error(error: InvalidParameterTypeException) -> str:
+    """The StartupError text of a parameter rclpy declares itself given a value of another
+    type (``-p use_sim_time:=1``): rclpy's message names the value, ours what is expected."""
+    given = re.search(r"to '(.*)' of type '(\w+)'", str(error))
+    shown = f"{given.group(1)}, {given.group(2).lower()}" if given else "another type"
+    name = error.args[1] if len(error.args) > 1 else ROS_DECLARED[0]
+    return f"{name}: expected a bool (true or false), got {shown}"
 
 
 def load_robot(value: str, name: str = "robot_description_file") -> Robot:
@@ -174,7 +188,11 @@ class SuiteNode:
     def __init__(self, context, stop: StopFlag):
         self.stop = stop
         self.context = context
-        self.node = rclpy.create_node(self.NAME, context=context)
+        try:
+            self.node = rclpy.create_node(self.NAME, context=context)
+        except InvalidParameterTypeException as error:
+            # rclpy declares use_sim_time itself, from the overrides, while it builds the node
+            raise StartupError(_ros_declared_type_error(error)) from None
         self.log = self.node.get_logger()
         self.reject = ReasonLog(self.log)
         self.writers: list = []
@@ -208,7 +226,7 @@ class SuiteNode:
                     raise StartupError(str(error)) from None
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        changes = {}
+        changes, own = {}, {}
         for parameter in parameters:
             param = self.schema.get(parameter.name)
             if param is None:
@@ -219,17 +237,19 @@ class SuiteNode:
                     successful=False, reason=f"{param.name}: read-only, set it at start")
             try:
                 value = parameter.value
-                changes[param.name] = param.check(list(value) if param.is_array else value,
-                                                  self.n)
+                checked = param.check(list(value) if param.is_array else value, self.n)
             except ParameterError as error:
                 return SetParametersResult(successful=False, reason=str(error))
-        try:
-            self.apply(changes)
-        except ParameterError as error:
-            self.log.warning(f"parameter change refused: {error}")
-            return SetParametersResult(successful=False, reason=str(error))
-        self.values.update(changes)
-        self.log.info(f"parameters changed: {sorted(changes)}")
+            # rclpy's own callback, called after this one, applies what it declared
+            (own if param.name in ROS_DECLARED else changes)[param.name] = checked
+        if changes:
+            try:
+                self.apply(changes)
+            except ParameterError as error:
+                self.log.warning(f"parameter change refused: {error}")
+                return SetParametersResult(successful=False, reason=str(error))
+        self.values.update(changes, **own)
+        self.log.info(f"parameters changed: {sorted({**changes, **own})}")
         return SetParametersResult(successful=True)
 
     # -- topics ---------------------------------------------------------------------------

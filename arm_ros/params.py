@@ -157,6 +157,19 @@ class Param:
 
 
 Schema = tuple[Param, ...]
+# Parameters that rclpy declares on every node itself and applies itself (use_sim_time: the
+# node's clock follows /clock). A schema lists them like its own, so that they are described,
+# checked, written to config/gains.yaml and documented; the node skeleton declares them no
+# second time and leaves their effect to rclpy.
+ROS_DECLARED = ("use_sim_time",)
+
+
+def use_sim_time(meaning: str) -> Param:
+    """rclpy's ``use_sim_time`` as a schema entry (default false, as rclpy's), changeable at
+    run time as on any rclpy node; ``meaning`` says what the node's clock is used for."""
+    return Param("use_sim_time", "bool", False,
+                 "the node's clock is /clock's sim time (false: the system clock), as in any "
+                 f"rclpy node; {meaning}", runtime=True)
 # a wait_for_readers parameter: node names, none blank
 READERS = {"nonblank": True, "noun": "a node name (like arm_recorder)",
            "plural": "node names (like arm_recorder)"}

@@ -1,9 +1,9 @@
 """``arm_simulator``'s parameters: the schema the node declares, validates and documents.
-None can change at run time."""
+None can change at run time but rclpy's use_sim_time."""
 from arm_sim.disturbance import DISTURBANCE_KINDS
 from arm_sim.integrate import INTEGRATORS
 from arm_sim.loop import DIVERGENCE_POLICIES, MODES, TIMEOUT_POLICIES
-from arm_ros.params import READERS, Param
+from arm_ros.params import READERS, Param, use_sim_time
 
 SCHEMA = (
     Param("robot_description_file", "str", "", "the plant's robot YAML; '' = config/robot.yaml", loop=True),
@@ -61,4 +61,6 @@ SCHEMA = (
           "the environment", unit="N, N m", length=6, loop=True),
     Param("wrench_start", "float", 0.0, "sim time the wrench starts", unit="s", low=0.0, loop=True),
     Param("wrench_stop", "float", 0.0, "sim time it stops (0 = never)", unit="s", low=0.0, loop=True),
+    use_sim_time("the simulator is /clock's source and paces its loop and timeouts on the "
+                 "wall clock either way: leave it false (as Gazebo's server)"),
 )

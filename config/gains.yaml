@@ -26,6 +26,10 @@ arm_planner:
     # publish the scenario once these nodes (a recorder) read the trajectory and the planned
     #   path ([] = at once)
     wait_for_readers: []
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; it
+    #   stamps trajectories with the states' sim time, and waits (wait_for_readers,
+    #   state_timeout) on the wall clock, either way; run time
+    use_sim_time: false
 
 arm_controller:
   ros__parameters:
@@ -72,6 +76,10 @@ arm_controller:
     wrench_start: 0.0
     # sim time it stops (0 = never); [s]; [0, inf]
     wrench_stop: 0.0
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; the
+    #   controller takes sim time from the states' stamps, and state_timeout is wall time,
+    #   either way; run time
+    use_sim_time: false
 
 arm_simulator:
   ros__parameters:
@@ -131,6 +139,10 @@ arm_simulator:
     wrench_start: 0.0
     # sim time it stops (0 = never); [s]; [0, inf]
     wrench_stop: 0.0
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; the
+    #   simulator is /clock's source and paces its loop and timeouts on the wall clock either
+    #   way: leave it false (as Gazebo's server); run time
+    use_sim_time: false
 
 arm_recorder:
   ros__parameters:
@@ -148,3 +160,7 @@ arm_recorder:
     flush_period: 0.5
     # the plant's robot YAML, whose URDF joints /tf carries; '' = config/robot.yaml
     robot_description_file: ""
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; the
+    #   clock of the bag's log times: false = the wall clock when the recorder took each
+    #   message, true = the latest /clock (0 before the first); run time
+    use_sim_time: false

@@ -1,11 +1,15 @@
 """The node tests' probe: the test's own ROS node, publishing the nodes' inputs and recording
-their outputs (every message kept)."""
+their outputs (every message kept), and the nodes' parameter services as ``ros2 param`` calls
+them."""
 import time
 
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,  # noqa: E402
+                                SetParameters)
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -97,6 +101,59 @@ class Probe:
     def close(self):
         self.executor.shutdown()
         self.node.destroy_node()
+
+
+T = ParameterType
+_FIELDS = {T.PARAMETER_BOOL: "bool_value", T.PARAMETER_INTEGER: "integer_value",
+           T.PARAMETER_DOUBLE: "double_value", T.PARAMETER_STRING: "string_value",
+           T.PARAMETER_DOUBLE_ARRAY: "double_array_value",
+           T.PARAMETER_STRING_ARRAY: "string_array_value"}
+
+
+class ParameterService:
+    """The parameter services of one node, called as the ros2 param verbs call them."""
+
+    def __init__(self, probe, node):
+        self.probe = probe
+        self.node = node
+        self.clients = {kind: probe.node.create_client(kind, f"/{node}/{name}") for kind, name in (
+            (ListParameters, "list_parameters"), (GetParameters, "get_parameters"),
+            (DescribeParameters, "describe_parameters"), (SetParameters, "set_parameters"))}
+        for client in self.clients.values():
+            assert client.wait_for_service(timeout_sec=START_TIMEOUT), node
+
+    def _call(self, kind, request):
+        """As ros2 param does it, once more when no answer came: a node serves its parameters
+        once it spins, after its start-up, and Fast DDS drops a response sent before the
+        server has matched the client's response reader ("failed to send response")."""
+        for _ in range(4):
+            future = self.clients[kind].call_async(request)
+            if self.probe.spin_until(future.done, START_TIMEOUT / 4):
+                return future.result()
+            self.clients[kind].remove_pending_request(future)
+        raise AssertionError(f"{self.node}: no answer to {kind.__name__} in {START_TIMEOUT} s")
+
+    def dump(self) -> dict:
+        """{name: value} as ``ros2 param dump`` builds it (list, then get of every name)."""
+        names = list(self._call(ListParameters, ListParameters.Request()).result.names)
+        values = self._call(GetParameters, GetParameters.Request(names=names)).values
+        out = {}
+        for name, value in zip(names, values):
+            assert value.type != T.PARAMETER_NOT_SET, f"{self.node}: {name} is not set"
+            field = getattr(value, _FIELDS[value.type])
+            out[name] = list(field) if isinstance(field, (list, tuple)) or hasattr(
+                field, "tolist") else field
+        return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
+
+    def describe(self, names):
+        return self._call(DescribeParameters, DescribeParameters.Request(names=names)).descriptors
+
+    def set(self, name, kind, value):
+        parameter = Parameter(name=name, value=ParameterValue(type=kind,
+                                                              **{_FIELDS[kind]: value}))
+        (result,) = self._call(SetParameters,
+                               SetParameters.Request(parameters=[parameter])).results
+        return result
 
 
 def stamp_ns(msg) -> int:

@@ -1,6 +1,8 @@
 """Sim time as a ROS user meets it, over real DDS (issue 18.4): a trajectory stamped with the
 wall clock (``ros2 topic pub``'s ``now``) was "accepted ... from sim time 1797472313.566157 s"
-and never ran. Each test fails on the code before the fix.
+and never ran; ``ros2 param set /arm_controller use_sim_time true`` failed with "not a
+parameter of arm_controller". Each test fails on the code before the fix but the last, which
+holds the bag's log times to the clock the README says.
 
 The trajectories are published as ``ros2 topic pub --qos-durability transient_local`` does
 (the README's example): reliable, transient local.
@@ -13,8 +15,9 @@ import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from nodeprobe import (START_TIMEOUT, Float64MultiArray, JointState, JointTrajectory,
-                       assert_clean_exit, log_text, stamp_ns)
+                       ParameterService, T, assert_clean_exit, log_text, stamp_ns)
 
+from arm_bag import read_bag
 from arm_ros import contract
 
 # what `ros2 topic pub --qos-durability transient_local` offers (depth from its default preset)
@@ -83,3 +86,84 @@ def test_a_wall_clock_stamp_is_rejected_naming_both_times(launch, probe):
 def _said(t_ns: int) -> str:
     """A stamp as the log says it: seconds to the microsecond."""
     return f"sim time {t_ns // 1_000_000_000 + t_ns % 1_000_000_000 / 1e9:.6f} s"
+
+
+def _reads_clock(probe, node) -> bool:
+    return any(info.node_name == node
+               for info in probe.node.get_subscriptions_info_by_topic(
+                   contract.CLOCK_TOPIC.name))
+
+
+@pytest.mark.timeout(120)
+def test_use_sim_time_is_set_at_run_time_as_on_any_rclpy_node(launch, probe):
+    controller = launch("controller")
+    service = ParameterService(probe, contract.CONTROLLER)
+    (described,) = service.describe(["use_sim_time"])
+    assert described.type == T.PARAMETER_BOOL and not described.read_only
+    assert "/clock's sim time" in described.description
+    assert service.dump()["use_sim_time"] is False  # rclpy's default
+    probe.spin_for(1.0)
+    assert not _reads_clock(probe, contract.CONTROLLER)
+    # ros2 param set /arm_controller use_sim_time true: its clock now follows /clock
+    result = service.set("use_sim_time", T.PARAMETER_BOOL, True)
+    assert result.successful, result.reason
+    assert service.dump()["use_sim_time"] is True
+    assert probe.spin_until(lambda: _reads_clock(probe, contract.CONTROLLER), 10.0)
+    result = service.set("use_sim_time", T.PARAMETER_BOOL, False)
+    assert result.successful, result.reason
+    assert probe.spin_until(lambda: not _reads_clock(probe, contract.CONTROLLER), 10.0)
+    # another type is refused, the value stays
+    result = service.set("use_sim_time", T.PARAMETER_STRING, "yes")
+    assert not result.successful
+    assert service.dump()["use_sim_time"] is False
+    assert controller.poll() is None, controller.log_tail()
+    controller.signal(signal.SIGINT)
+    assert_clean_exit(controller)
+    # given another type at start: one fatal line naming it, exit 2
+    bad = launch("controller", name="bad_controller", parameters={"use_sim_time": 1})
+    assert bad.wait(START_TIMEOUT) == 2, bad.log_tail()
+    log = log_text(bad)
+    assert "use_sim_time: expected a bool (true or false), got 1, integer" in log, log
+    assert "Traceback" not in log
+
+
+@pytest.mark.timeout(120)
+def test_the_bags_log_times_are_the_recorders_clock(launch, probe, tmp_path):
+    """Wall clock by default (a run's recorder); /clock's sim time with use_sim_time."""
+    clock_pub = probe.publisher(contract.CLOCK_TOPIC.name, _clock_type(),
+                                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    states = probe.publisher(contract.JOINT_STATES.name, JointState)
+    recorders = {sim: launch("recorder", name=f"recorder_{sim}", parameters={
+        "output": str(tmp_path / f"bag_{sim}"), "topics": [contract.JOINT_STATES.name],
+        "use_sim_time": sim}) for sim in (False, True)}
+    for recorder in recorders.values():
+        assert recorder.wait_for_log("recording 1 topics", START_TIMEOUT), recorder.log_tail()
+    assert probe.spin_until(lambda: probe.matched(contract.CLOCK_TOPIC.name)
+                            and states.get_subscription_count() == 2, START_TIMEOUT)
+    sim_ns = 42_500_000_000
+    before = time.time()
+    for k in range(20):  # best effort: sent again until surely taken
+        clock_pub.publish(_clock(sim_ns))
+        probe.spin_for(0.05)
+    states.publish(probe.joint_state(sim_ns, np.zeros(6), np.zeros(6)))
+    probe.spin_for(1.0)
+    after = time.time()
+    for recorder in recorders.values():
+        recorder.signal(signal.SIGINT)
+        assert_clean_exit(recorder)
+    wall = read_bag(tmp_path / "bag_False")[contract.JOINT_STATES.name]
+    sim = read_bag(tmp_path / "bag_True")[contract.JOINT_STATES.name]
+    assert len(wall) == len(sim) == 1
+    assert before <= wall.receive_time[0] <= after
+    assert sim.receive_time[0] == sim_ns / 1e9
+
+
+def _clock_type():
+    from rosgraph_msgs.msg import Clock
+    return Clock
+
+
+def _clock(t_ns):
+    msg = _clock_type()()
+    msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+    return msg

@@ -361,7 +361,7 @@ def test_parameters_are_declared_with_descriptors_and_every_one_has_a_value(laun
     values = _call(probe, GetParameters, "get_parameters",
                    GetParameters.Request(names=names)).values
     dumped = {name: value for name, value in zip(names, values)
-              if name not in ("use_sim_time", "start_type_description_service")}
+              if name != "start_type_description_service"}  # rclpy's, in no schema
     expected = {**defaults(SCHEMA), "output": str(tmp_path / "bag")}
     assert set(dumped) == set(expected)
     assert list(dumped["topics"].string_array_value) == expected["topics"]
