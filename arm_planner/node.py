@@ -86,8 +86,7 @@ class PlannerNode(SuiteNode):
         # latched, but a reader discovered after this node has gone would miss it: publish
         # once every reader is matched (a run's recorder), checked every 20 ms
         if not self._publish_when_matched(result):
-            self.ready_timer = self.node.create_timer(
-                0.02, lambda: self._publish_when_matched(result))
+            self.ready_timer = self.wall_timer(0.02, lambda: self._publish_when_matched(result))
 
     def _publish_when_matched(self, result) -> bool:
         if any(self.unmatched_readers(pub.topic_name, self.values["wait_for_readers"])
@@ -121,8 +120,8 @@ class PlannerNode(SuiteNode):
         self.pending = path
         if self.state_sub is None:
             self.state_sub = self.subscription(contract.JOINT_STATES, JointState, self._on_state)
-            self.state_timer = self.node.create_timer(self.values["state_timeout"],
-                                                      self._on_state_timeout)
+            self.state_timer = self.wall_timer(self.values["state_timeout"],
+                                               self._on_state_timeout)
 
     def _on_state(self, msg: JointState):
         """The state a waiting replan starts from: plan, publish (or reject), stop listening."""

@@ -18,6 +18,7 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.experimental import EventsExecutor
@@ -194,6 +195,8 @@ class SuiteNode:
             # rclpy declares use_sim_time itself, from the overrides, while it builds the node
             raise StartupError(_ros_declared_type_error(error)) from None
         self.log = self.node.get_logger()
+        # what waits for other nodes waits on this, whatever use_sim_time says (wall_timer)
+        self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.reject = ReasonLog(self.log)
         self.writers: list = []
         self.n: int | None = None  # joints of the node's model, for per-joint parameters
@@ -270,6 +273,12 @@ class SuiteNode:
             present.add(info.node_name)
             present.add(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
         return [name for name in names if name not in present]
+
+    def wall_timer(self, period: float, callback):
+        """A timer on the wall clock (steady time), not the node's: with use_sim_time a timer
+        on the node's clock would wait for /clock, which only the run, waiting for this
+        timer, would advance."""
+        return self.node.create_timer(period, callback, clock=self.wall_clock)
 
     def spin(self, timeout: float = POLL) -> None:
         self.executor.spin_once(timeout_sec=timeout)

@@ -1,7 +1,8 @@
 """Sim time as a ROS user meets it, over real DDS (issue 18.4): a trajectory stamped with the
 wall clock (``ros2 topic pub``'s ``now``) was "accepted ... from sim time 1797472313.566157 s"
 and never ran; ``ros2 param set /arm_controller use_sim_time true`` failed with "not a
-parameter of arm_controller". Each test fails on the code before the fix but the last, which
+parameter of arm_controller"; and a node whose clock follows /clock must not wait on it for
+what only the run can advance. Each test fails on the code before the fix but the last, which
 holds the bag's log times to the clock the README says.
 
 The trajectories are published as ``ros2 topic pub --qos-durability transient_local`` does
@@ -125,6 +126,36 @@ def test_use_sim_time_is_set_at_run_time_as_on_any_rclpy_node(launch, probe):
     log = log_text(bad)
     assert "use_sim_time: expected a bool (true or false), got 1, integer" in log, log
     assert "Traceback" not in log
+
+
+@pytest.mark.timeout(120)
+def test_the_planner_waits_on_the_wall_clock_when_its_clock_is_sim_time(launch, probe):
+    # nobody publishes /clock: the planner's sim clock stands at 0, as at a run's start
+    planner = launch("planner", parameters={"use_sim_time": True, "scenario_file": "step",
+                                            "wait_for_readers": ["probe"]})
+    assert probe.spin_until(lambda: probe.node.get_publishers_info_by_topic(
+        contract.TRAJECTORY.name), START_TIMEOUT), planner.log_tail()
+    probe.spin_for(1.0)  # the planner found no reader: it checks again, on a timer
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    from nav_msgs.msg import Path
+    trajectories = probe.record(contract.TRAJECTORY.name, JointTrajectory, latched)
+    probe.record(contract.PLANNED_PATH.name, Path, latched)
+    assert probe.spin_until(lambda: trajectories, 10.0), planner.log_tail()
+    assert probe.spin_until(lambda: "published scenario 'step'" in log_text(planner), 5.0)
+    # a replan with no state to plan from is rejected after state_timeout of wall time
+    from geometry_msgs.msg import PoseStamped
+    path = Path()
+    path.poses = [PoseStamped()]
+    paths = probe.publisher(contract.CARTESIAN_PATH.name, Path)
+    assert probe.spin_until(lambda: probe.matched(contract.CARTESIAN_PATH.name), START_TIMEOUT)
+    sent = time.monotonic()
+    paths.publish(path)
+    assert probe.spin_until(lambda: "no /joint_states within 1 s" in log_text(planner), 10.0), \
+        planner.log_tail()
+    assert time.monotonic() - sent < 5.0
+    planner.signal(signal.SIGINT)
+    assert_clean_exit(planner)
 
 
 @pytest.mark.timeout(120)
