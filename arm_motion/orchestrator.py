@@ -246,6 +246,10 @@ def prepare(options: RunOptions) -> Prepared:
     planner["wait_for_readers"] = [RECORDER]
     ctl.update(wait_for_trajectory=True, wait_for_readers=[RECORDER])
     sim["wait_for_readers"] = [RECORDER]
+    # the run's clocks, as a ROS simulation has them: the nodes' clocks follow /clock, whose
+    # source is the simulator (the recorder's log times are the file's choice: wall by default)
+    planner["use_sim_time"] = ctl["use_sim_time"] = True
+    sim["use_sim_time"] = False
     try:
         settings = LoopSettings.from_parameters(sim, ctl, hold=options.hold,
                                                 plant_robot=plant_robot,

@@ -73,8 +73,9 @@ JOINT_STATES = Topic(
     "N m; stamped with sim time. The planner subscribes only while a replan waits for the "
     "state it plans from")
 CLOCK_TOPIC = Topic(
-    "/clock", "rosgraph_msgs/msg/Clock", CLOCK, SIMULATOR, (RECORDER,),
-    "sim time of the latest state (published only while someone reads it)")
+    "/clock", "rosgraph_msgs/msg/Clock", CLOCK, SIMULATOR, (CONTROLLER, PLANNER, RECORDER),
+    "sim time of the latest state (published only while someone reads it): the clock of every "
+    "node run with use_sim_time true (rclpy's time source reads it), as in a run and the launch")
 COMMANDS = Topic(
     "/effort_controller/commands", "std_msgs/msg/Float64MultiArray", STREAM, CONTROLLER,
     (SIMULATOR, RECORDER), "N m, one torque per joint in the controller's `joints` order")

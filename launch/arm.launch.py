@@ -14,7 +14,8 @@ Launch arguments:
               node's ARM_MOTION_DDS_INTERFACES (default "": the environment's value, else
               loopback: no other host can reach the nodes; see README, Security)
 Anything not given keeps the value of config/gains.yaml. The controller waits for the
-planned trajectory before it acts. The launch ends when the simulator does (its duration
+planned trajectory before it acts. The planner and the controller run with use_sim_time true
+(their clocks follow the simulator's /clock), the simulator, /clock's source, with false. The launch ends when the simulator does (its duration
 reached, a signal, or a failure, which makes ros2 launch exit non-zero), with duration:=0 too.
 """
 import os
@@ -49,10 +50,13 @@ def _nodes(context):
     duration = planned_duration(scenario, params_file) if given == "" else float(given)
     env = interfaces_env(LaunchConfiguration("dds_interfaces").perform(context))
     # A parameter dictionary after the file overrides the file's value for that node.
+    # use_sim_time: the nodes' clocks follow the simulator's /clock (it is the clock's source)
     overrides = follow_through(params_file, {
-        "arm_planner": {"scenario_file": scenario},
-        "arm_controller": {"control_law": controller, "wait_for_trajectory": True},
-        "arm_simulator": {"mode": mode, "scenario_file": scenario, "duration": duration}})
+        "arm_planner": {"scenario_file": scenario, "use_sim_time": True},
+        "arm_controller": {"control_law": controller, "wait_for_trajectory": True,
+                           "use_sim_time": True},
+        "arm_simulator": {"mode": mode, "scenario_file": scenario, "duration": duration,
+                          "use_sim_time": False}})
     simulator = Node(package=PACKAGE, executable="simulator", name="arm_simulator",
                      output="screen", parameters=[params_file, overrides["arm_simulator"]],
                      additional_env=env)

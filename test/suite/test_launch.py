@@ -158,9 +158,10 @@ def test_defaults_start_the_nodes_with_the_parameter_file(monkeypatch):
     # the defaults are the file's own values
     assert nodes["controller"]["parameters"][1] == {
         "control_law": gains["arm_controller"]["ros__parameters"]["control_law"],
-        "wait_for_trajectory": True}
+        "wait_for_trajectory": True, "use_sim_time": True}
     assert nodes["planner"]["parameters"][1] == {
-        "scenario_file": gains["arm_planner"]["ros__parameters"]["scenario_file"]}
+        "scenario_file": gains["arm_planner"]["ros__parameters"]["scenario_file"],
+        "use_sim_time": True}
     # the arm starts where the scenario starts (the simulator reads the planner's scenario,
     # test/nodes/test_ros_user.py) and runs for its duration
     from arm_planner.scenario import load_scenario
@@ -181,11 +182,13 @@ def test_arguments_reach_the_node_parameters(monkeypatch):
     # so the sampled-stability check used the lockstep bound in a realtime run)
     assert nodes["controller"]["parameters"][1] == {"control_law": "pdg",
                                                     "wait_for_trajectory": True,
+                                                    "use_sim_time": True,
                                                     "loop_mode": "realtime"}
-    assert nodes["planner"]["parameters"][1] == {"scenario_file": "scenarios/step.yaml"}
+    assert nodes["planner"]["parameters"][1] == {"scenario_file": "scenarios/step.yaml",
+                                                 "use_sim_time": True}
     assert nodes["simulator"]["parameters"][1] == {"mode": "realtime",
                                                    "scenario_file": "scenarios/step.yaml",
-                                                   "duration": 2.0}
+                                                   "duration": 2.0, "use_sim_time": False}
 
 
 def test_every_follower_takes_its_leaders_value_in_the_launch(monkeypatch):
@@ -206,12 +209,25 @@ def test_every_follower_takes_its_leaders_value_in_the_launch(monkeypatch):
             assert given[node][param.name] == given[leader][name], (mode, node, param.name)
 
 
+def test_the_nodes_clocks_follow_the_simulators_clock(monkeypatch):
+    """Issue 18.4: the nodes compared stamps with sim time but ran with use_sim_time false. In
+    the launch the planner's and controller's clocks follow /clock; the simulator, its source,
+    does not (as Gazebo's server), whatever config/gains.yaml says (rclpy's default, false)."""
+    gains = yaml.safe_load((ROOT / "config" / "gains.yaml").read_text())
+    assert {gains[node]["ros__parameters"]["use_sim_time"] for node in gains} == {False}
+    _, nodes = _launch(monkeypatch, {})
+    assert {key: nodes[key]["parameters"][1]["use_sim_time"]
+            for key in ("planner", "controller", "simulator")} == {
+        "planner": True, "controller": True, "simulator": False}
+
+
 def test_a_scenario_path_is_kept(monkeypatch, tmp_path):
     path = tmp_path / "my_scenario.yaml"
     path.write_text(yaml.safe_dump({"type": "step", "duration": 1.5, "target_deg": [10] * 6,
                                     "initial_positions_deg": [5] * 6}))
     _, nodes = _launch(monkeypatch, {"scenario": str(path)})
-    assert nodes["planner"]["parameters"][1] == {"scenario_file": str(path)}
+    assert nodes["planner"]["parameters"][1] == {"scenario_file": str(path),
+                                                 "use_sim_time": True}
     simulator = nodes["simulator"]["parameters"][1]
     assert simulator["duration"] == 1.5 and simulator["scenario_file"] == str(path)
 

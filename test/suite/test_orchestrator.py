@@ -2,6 +2,7 @@
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -31,8 +32,16 @@ def _run(tmp_path, scenario, name, **kwargs):
 
 @pytest.mark.timeout(180)
 def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, domain_env):
+    before = time.time()
     dds = _run(tmp_path, short_step, "dds", controller="ctc")
+    after = time.time()
     bag = read_bag(dds.bag)
+    # the run's clocks (issue 18.4): the planner's and the controller's follow /clock, whose
+    # source is the simulator; the recorder logs in wall time (a run on sim time, whole)
+    given = yaml.safe_load((dds.out_dir / "parameters.yaml").read_text())
+    assert {node: section["ros__parameters"]["use_sim_time"] for node, section in
+            given.items()} == {contract.PLANNER: True, contract.CONTROLLER: True,
+                               contract.SIMULATOR: False, contract.RECORDER: False}
     steps = 301  # states 0..300 of 0.3 s at 1 kHz
     # every state once (a lockstep re-send of an unanswered state repeats it exactly)
     states = bag[contract.JOINT_STATES.name]
@@ -41,6 +50,7 @@ def test_dds_run_records_every_topic_and_matches_inproc(tmp_path, short_step, do
     for k in range(len(states)):
         original = first[np.searchsorted(stamps, states.stamp_ns[k])]
         np.testing.assert_array_equal(states.position[k], states.position[original])
+    assert before < states.receive_time.min() and states.receive_time.max() < after
     for topic in (contract.REFERENCE.name,
                   contract.ERROR.name, contract.OUTPUT.name,
                   contract.COMMANDS.name):
