@@ -10,7 +10,8 @@ flushed every ``flush_period``, so a SIGKILL loses at most the messages of the l
 (rebuild the bag with ``python -m arm_bag recover``).
 
 Messages are taken serialized (raw CDR) and written as received, stamped with the node's clock
-(``use_sim_time`` as usual). ``/tf`` (in the default topics) is not subscribed to: for every
+(the wall clock; the latest /clock with ``use_sim_time``, which a run leaves false: README,
+Clocks). ``/tf`` (in the default topics) is not subscribed to: for every
 ``/joint_states`` sample the recorder writes one ``tf2_msgs/msg/TFMessage`` itself, one
 transform per URDF joint of ``arm-motion urdf`` (``arm_bag.tf``) of the robot of
 ``robot_description_file``, stamped with the state's sim time and written with the state's bag

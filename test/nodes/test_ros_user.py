@@ -1,18 +1,25 @@
 """What a ROS user does with the nodes, over real DDS: dump, describe and set parameters, run a
 node alone, publish trajectories stamped as for joint_trajectory_controller, run the README's
-``ros2 run ... --params-file config/gains.yaml`` recipe. Each test is one of the problems a
-user found (issue 10, B1-B8) and fails on the code before it was fixed.
+``ros2 run ... --params-file config/gains.yaml`` recipe and its ``ros2 topic pub`` example.
+Each test is one of the problems a user found (issue 10, B1-B8) and fails on the code before
+it was fixed; issue 18's sim-time problems are in test_sim_time.py.
 
 The parameter services are called as ``ros2 param dump/describe/set`` call them
 (list_parameters, get_parameters, describe_parameters, set_parameters).
 """
+import importlib
 import json
 import math
+import re
+import shlex
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
 from nodeprobe import (LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
                        JointTrajectory, ParameterService, T, assert_clean_exit,
                        effort_limited_description, log_text, stamp_ns)
@@ -212,14 +219,72 @@ def test_b5_realtime_says_when_it_falls_behind_and_sums_up_the_run(launch, probe
     assert_clean_exit(controller)
 
 
-@pytest.mark.timeout(120)
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def _message_class(name: str):
+    """pkg/msg/Type (or pkg/Type) -> its Python class."""
+    package, *_, kind = name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), kind)
+
+
+def _fill(msg, values: dict):
+    """The message's fields from a YAML mapping, as ``ros2 topic pub`` fills them."""
+    types = msg.get_fields_and_field_types()
+    for name, value in values.items():
+        kind = types[name]
+        element = re.fullmatch(r"sequence<(\w+/\w+)>", kind)
+        if isinstance(value, dict):
+            _fill(getattr(msg, name), value)
+        elif element:
+            items = []
+            for item in value:
+                items.append(_message_class(element.group(1))())
+                _fill(items[-1], item)
+            setattr(msg, name, items)
+        elif "double" in kind or "float" in kind:
+            setattr(msg, name, [float(x) for x in value] if isinstance(value, list)
+                    else float(value))
+        else:
+            setattr(msg, name, value)
+
+
+def readme_topic_pub():
+    """The README's ``ros2 topic pub`` example as the CLI reads it: (topic, QoS, message).
+    Its QoS starts from what ``ros2 topic pub`` offers by default (reliable, volatile) and
+    takes the example's --qos-* options; any option this does not know fails the test."""
+    text = README.read_text()
+    start = text.index("ros2 topic pub ")
+    args = shlex.split(text[start:text.index("```", start)].replace("\\\n", ""))
+    assert args[:3] == ["ros2", "topic", "pub"], args
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+    positional, options = [], iter(args[3:])
+    for arg in options:
+        if arg in ("--once", "-1"):
+            continue
+        if arg == "--qos-durability":
+            qos.durability = DurabilityPolicy.get_from_short_key(next(options))
+        elif arg == "--qos-reliability":
+            qos.reliability = ReliabilityPolicy.get_from_short_key(next(options))
+        else:
+            assert not arg.startswith("-"), f"an option the test does not know: {arg}"
+            positional.append(arg)
+    topic, kind, values = positional
+    msg = _message_class(kind)()
+    _fill(msg, yaml.safe_load(values))
+    return topic, qos, msg
+
+
+@pytest.mark.timeout(150)
 def test_b7_the_readme_ros2_run_recipe_starts_the_arm_where_the_scenario_starts(
         launch, probe, robot):
-    # as written in the README: each node with --params-file config/gains.yaml, nothing else
+    # as written in the README: each node with --params-file config/gains.yaml, the planner's
+    # and the controller's clocks on /clock (-p use_sim_time:=true)
     references = probe.record(contract.REFERENCE.name, JointState)
     states = probe.record(contract.JOINT_STATES.name, JointState)
-    planner = launch("planner", params_file=GAINS)
-    controller = launch("controller", params_file=GAINS)
+    planner = launch("planner", params_file=GAINS, parameters={"use_sim_time": True})
+    controller = launch("controller", params_file=GAINS, parameters={"use_sim_time": True})
     simulator = launch("simulator", params_file=GAINS)
     assert probe.spin_until(lambda: "trajectory accepted" in log_text(controller),
                             START_TIMEOUT), controller.log_tail()
@@ -237,6 +302,26 @@ def test_b7_the_readme_ros2_run_recipe_starts_the_arm_where_the_scenario_starts(
     error = max(np.abs(np.array(r.position) - np.array(by_stamp[stamp_ns(r)].position)).max()
                 for r in references if stamp_ns(r) in by_stamp)
     assert error < math.radians(0.5), error  # CTC on pick_place: well under a degree
+    # the README's `ros2 topic pub` example, as written: to the step target in 3 s, at rest
+    topic, qos, msg = readme_topic_pub()
+    assert topic == contract.TRAJECTORY.name
+    pub = probe.publisher(topic, type(msg), qos)
+    assert probe.spin_until(lambda: probe.matched(topic), START_TIMEOUT)  # as --once waits
+    pub.publish(msg)
+    accepted = re.compile(r"trajectory accepted: 1 point over 3 s from sim time (\d+\.\d+) s")
+    assert probe.spin_until(lambda: accepted.findall(log_text(controller)), 10.0), \
+        controller.log_tail()
+    start = float(accepted.findall(log_text(controller))[-1])
+    assert start > 1.0  # the current sim time, not 0
+    settled_ns = int((start + 3.5) * 1e9)
+    assert probe.spin_until(lambda: stamp_ns(states[-1]) >= settled_ns, START_TIMEOUT)
+    final = states[-1]
+    np.testing.assert_allclose(final.position, msg.points[0].positions, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(final.velocity, 0.0, atol=1e-5)
+    # the README says: the step scenario's target (to its 4 decimals)
+    from arm_planner.scenario import load_scenario
+    np.testing.assert_allclose(msg.points[0].positions,
+                               load_scenario("step", robot).target, atol=1e-4)
     for proc in (simulator, controller, planner):
         proc.signal(signal.SIGINT)
         assert_clean_exit(proc)
