@@ -4,9 +4,16 @@ the references measured in the same run: a trivial DDS ping-pong (the transport'
 and the machine's own 1 kHz timer lateness (the realtime loop cannot be less late than that).
 
     .venv/bin/python bench/loop.py [--lockstep-seconds 10] [--realtime-seconds 30]
+                                   [--sim-time true|false]
+    .venv/bin/python bench/loop.py --sim-time-ab 6 [--lockstep-seconds 5]
 
 The simulator and controller run as the orchestrator runs them: on one CPU
-(processes.share_one_cpu). Run on an idle machine: the DDS figures are wall-clock.
+(processes.share_one_cpu), the controller with use_sim_time true, so that it reads the
+simulator's /clock (``--sim-time false``: as before issue 18, no /clock at all). Run on an
+idle machine: the DDS figures are wall-clock. ``--sim-time-ab N`` measures only what the
+controller's reading of /clock costs lockstep: N rounds of a lockstep pair with use_sim_time
+false and true, alternated, each with a plain /clock reader on the other CPU (as a run's
+recorder reads it, so the simulator publishes /clock in both), and the ratio per round.
 """
 from __future__ import annotations
 
@@ -74,17 +81,22 @@ def controller_compute(robot: Robot) -> None:
 
 
 def _pair(tmp: Path, sim_parameters: dict, ctl_parameters: dict, timeout: float,
-          one_cpu: bool = True) -> dict:
-    """Run simulator + controller to the simulator's end; its stats_file as a dict."""
+          one_cpu: bool = True, clock_reader: bool = False) -> dict:
+    """Run simulator + controller to the simulator's end (with a /clock reader on the other
+    CPUs if asked); the simulator's stats_file as a dict."""
     domain = fresh_domain_id()
     env = ros_environment(domain)
     stats = tmp / f"stats_{domain}.json"
+    ctl_parameters = {**CONTROLLER, **ctl_parameters}
+    others = [NodeProcess("clock_reader", [sys.executable, os.path.abspath(__file__),
+                                           "--clock-reader", str(timeout)], env, tmp)
+              ] if clock_reader else []
     controller = NodeProcess("controller", command("controller", ctl_parameters), env, tmp)
     simulator = NodeProcess("simulator", command("simulator", {**sim_parameters,
                                                                 "stats_file": str(stats)}),
                             env, tmp)
     if one_cpu:
-        share_one_cpu([simulator, controller], [])
+        share_one_cpu([simulator, controller], others)
     try:
         code = simulator.wait(timeout)
         if code != 0:
@@ -92,7 +104,50 @@ def _pair(tmp: Path, sim_parameters: dict, ctl_parameters: dict, timeout: float,
     finally:
         simulator.stop()
         controller.stop()
+        for other in others:
+            other.stop()
     return json.loads(stats.read_text())
+
+
+def sim_time_ab(tmp: Path, rounds: int, seconds: float) -> None:
+    """Lockstep steps/s with the controller's use_sim_time false and true, alternated; a
+    /clock reader stands in for the run's recorder in both."""
+    rates = {False: [], True: []}
+    for k in range(rounds):
+        for sim_time in ((False, True) if k % 2 == 0 else (True, False)):
+            report = _pair(tmp, {"duration": seconds, "mode": "lockstep"},
+                           {"use_sim_time": sim_time}, 120.0 + 2 * seconds, clock_reader=True)
+            rates[sim_time].append(report["steps"] / report["loop_wall_s"])
+        print(f"{f'round {k}: lockstep steps/s, use_sim_time false / true':<48} "
+              f"{rates[False][-1]:>12,.1f} / {rates[True][-1]:,.1f}  ratio "
+              f"{rates[True][-1] / rates[False][-1]:.3f}  load {os.getloadavg()[0]:.2f}",
+              flush=True)
+    ratios = [t / f for f, t in zip(rates[False], rates[True])]
+    print(f"{'median, use_sim_time false / true':<48} "
+          f"{statistics.median(rates[False]):>12,.1f} / {statistics.median(rates[True]):,.1f}"
+          f"  ratio {statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f})")
+
+
+def _clock_reader(seconds: float) -> int:
+    """Child process of --sim-time-ab: read /clock as the recorder does, for ``seconds``."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rosgraph_msgs.msg import Clock
+
+    from arm_ros import contract
+    from arm_ros.qos import reader_qos
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("bench_clock_reader", context=context)
+    node.create_subscription(Clock, contract.CLOCK_TOPIC.name, lambda _m: None,
+                             reader_qos(contract.CLOCK_TOPIC.qos))
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    context.try_shutdown()
+    return 0
 
 
 def lockstep_dds(tmp: Path, seconds: float) -> None:
@@ -267,6 +322,7 @@ def ping_pong(tmp: Path, one_cpu: bool, rounds: int = 3000,
 
 
 BASELINE = {}
+CONTROLLER = {"use_sim_time": True}  # as a run starts it; --sim-time sets it
 
 
 def main(argv=None) -> int:
@@ -274,10 +330,25 @@ def main(argv=None) -> int:
     parser.add_argument("--lockstep-seconds", type=float, default=10.0)
     parser.add_argument("--realtime-seconds", type=float, default=30.0)
     parser.add_argument("--inprocess-seconds", type=float, default=10.0)
+    parser.add_argument("--sim-time", choices=("true", "false"), default="true",
+                        help="the controller's use_sim_time (true: as a run has it)")
+    parser.add_argument("--sim-time-ab", type=int, metavar="ROUNDS",
+                        help="only the A/B of the controller's use_sim_time in lockstep")
     parser.add_argument("--pong", type=float, help=argparse.SUPPRESS)
+    parser.add_argument("--clock-reader", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.pong:
         return _pong(args.pong)
+    if args.clock_reader:
+        return _clock_reader(args.clock_reader)
+    if args.sim_time_ab:
+        load("at the start")
+        with tempfile.TemporaryDirectory() as tmp:
+            sim_time_ab(Path(tmp), args.sim_time_ab, args.lockstep_seconds)
+        load("at the end")
+        return 0
+    CONTROLLER["use_sim_time"] = args.sim_time == "true"
+    print(f"{'controller use_sim_time':<48} {args.sim_time:>12}")
     robot = Robot.default()
     load("at the start")
     in_process(robot, args.inprocess_seconds)
