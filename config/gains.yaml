@@ -16,15 +16,20 @@ arm_planner:
     # robot YAML; '' = config/robot.yaml
     robot_description_file: ""
     # the scenario's time zero: its trajectory's header.stamp (0 = start on receipt, as
-    #   joint_trajectory_controller); [s]; [0, inf]
+    #   joint_trajectory_controller); the controller rejects a stamp more than 3600 s after its
+    #   sim time; [s]; [0, 3600]
     start_delay: 0.0
-    # a replan starts this long after the /joint_states stamp it plans from; [s]; [0, inf]
+    # a replan starts this long after the /joint_states stamp it plans from; [s]; [0, 3600]
     replan_lead: 0.1
     # a replan waits this long for /joint_states, then is rejected; [s]; (0, inf]
     state_timeout: 1.0
     # publish the scenario once these nodes (a recorder) read the trajectory and the planned
     #   path ([] = at once)
     wait_for_readers: []
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; it
+    #   stamps trajectories with the states' sim time, and waits (wait_for_readers,
+    #   state_timeout) on the wall clock, either way; run time
+    use_sim_time: false
 
 arm_controller:
   ros__parameters:
@@ -71,6 +76,10 @@ arm_controller:
     wrench_start: 0.0
     # sim time it stops (0 = never); [s]; [0, inf]
     wrench_stop: 0.0
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; the
+    #   controller takes sim time from the states' stamps, and state_timeout is wall time,
+    #   either way; run time
+    use_sim_time: false
 
 arm_simulator:
   ros__parameters:
@@ -132,6 +141,10 @@ arm_simulator:
     wrench_start: 0.0
     # sim time it stops (0 = never); [s]; [0, inf]
     wrench_stop: 0.0
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; the
+    #   simulator is /clock's source and paces its loop and timeouts on the wall clock either
+    #   way: leave it false (as Gazebo's server); run time
+    use_sim_time: false
 
 arm_recorder:
   ros__parameters:
@@ -149,3 +162,7 @@ arm_recorder:
     flush_period: 0.5
     # the plant's robot YAML, whose URDF joints /tf carries; '' = config/robot.yaml
     robot_description_file: ""
+    # the node's clock is /clock's sim time (false: the system clock), as in any rclpy node; the
+    #   clock of the bag's log times: false = the wall clock when the recorder took each
+    #   message, true = the latest /clock (0 before the first); run time
+    use_sim_time: false

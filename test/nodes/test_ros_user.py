@@ -1,85 +1,36 @@
 """What a ROS user does with the nodes, over real DDS: dump, describe and set parameters, run a
 node alone, publish trajectories stamped as for joint_trajectory_controller, run the README's
-``ros2 run ... --params-file config/gains.yaml`` recipe. Each test is one of the problems a
-user found (issue 10, B1-B8; issue 18, items 1 and 5) and fails on the code before it was
-fixed.
+``ros2 run ... --params-file config/gains.yaml`` recipe and its ``ros2 topic pub`` example.
+Each test is one of the problems a user found (issue 10, B1-B8; issue 18, items 1 and 5) and
+fails on the code before it was fixed; issue 18's sim-time problems are in test_sim_time.py.
 
 The parameter services are called as ``ros2 param dump/describe/set`` call them
 (list_parameters, get_parameters, describe_parameters, set_parameters).
 """
+import importlib
 import json
 import math
 import re
+import shlex
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from nodeprobe import (CLI, LATCHED, NAMES, START_TIMEOUT, Float64MultiArray, JointState,
-                       JointTrajectory, assert_clean_exit, effort_limited_description, log_text,
-                       stamp_ns)
+from nodeprobe import (CLI, LATCHED, START_TIMEOUT, Float64MultiArray, JointState,
+                       JointTrajectory, ParameterService, T, assert_clean_exit,
+                       effort_limited_description, log_text, stamp_ns)
 
 from arm_model import config_file
 from arm_motion.schemas import SCHEMAS
 from arm_ros import contract
 from arm_ros.params import defaults
 
-T = ParameterType
-_FIELDS = {T.PARAMETER_BOOL: "bool_value", T.PARAMETER_INTEGER: "integer_value",
-           T.PARAMETER_DOUBLE: "double_value", T.PARAMETER_STRING: "string_value",
-           T.PARAMETER_DOUBLE_ARRAY: "double_array_value",
-           T.PARAMETER_STRING_ARRAY: "string_array_value"}
 GAINS = config_file("gains.yaml")
-ROS_OWN = ("use_sim_time", "start_type_description_service")  # every rclpy node declares them
-
-
-class ParameterService:
-    """The parameter services of one node, called as the ros2 param verbs call them."""
-
-    def __init__(self, probe, node):
-        self.probe = probe
-        self.node = node
-        self.clients = {kind: probe.node.create_client(kind, f"/{node}/{name}") for kind, name in (
-            (ListParameters, "list_parameters"), (GetParameters, "get_parameters"),
-            (DescribeParameters, "describe_parameters"), (SetParameters, "set_parameters"))}
-        for client in self.clients.values():
-            assert client.wait_for_service(timeout_sec=START_TIMEOUT), node
-
-    def _call(self, kind, request):
-        """As ros2 param does it, once more when no answer came: a node serves its parameters
-        once it spins, after its start-up, and Fast DDS drops a response sent before the
-        server has matched the client's response reader ("failed to send response")."""
-        for _ in range(4):
-            future = self.clients[kind].call_async(request)
-            if self.probe.spin_until(future.done, START_TIMEOUT / 4):
-                return future.result()
-            self.clients[kind].remove_pending_request(future)
-        raise AssertionError(f"{self.node}: no answer to {kind.__name__} in {START_TIMEOUT} s")
-
-    def dump(self) -> dict:
-        """{name: value} as ``ros2 param dump`` builds it (list, then get of every name)."""
-        names = list(self._call(ListParameters, ListParameters.Request()).result.names)
-        values = self._call(GetParameters, GetParameters.Request(names=names)).values
-        out = {}
-        for name, value in zip(names, values):
-            assert value.type != T.PARAMETER_NOT_SET, f"{self.node}: {name} is not set"
-            field = getattr(value, _FIELDS[value.type])
-            out[name] = list(field) if isinstance(field, (list, tuple)) or hasattr(
-                field, "tolist") else field
-        return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
-
-    def describe(self, names):
-        return self._call(DescribeParameters, DescribeParameters.Request(names=names)).descriptors
-
-    def set(self, name, kind, value):
-        parameter = Parameter(name=name, value=ParameterValue(type=kind,
-                                                              **{_FIELDS[kind]: value}))
-        (result,) = self._call(SetParameters,
-                               SetParameters.Request(parameters=[parameter])).results
-        return result
+ROS_OWN = ("start_type_description_service",)  # every rclpy node declares it, no schema has it
 
 
 def _dump_file(path, node, values):
@@ -268,14 +219,72 @@ def test_b5_realtime_says_when_it_falls_behind_and_sums_up_the_run(launch, probe
     assert_clean_exit(controller)
 
 
-@pytest.mark.timeout(120)
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def _message_class(name: str):
+    """pkg/msg/Type (or pkg/Type) -> its Python class."""
+    package, *_, kind = name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), kind)
+
+
+def _fill(msg, values: dict):
+    """The message's fields from a YAML mapping, as ``ros2 topic pub`` fills them."""
+    types = msg.get_fields_and_field_types()
+    for name, value in values.items():
+        kind = types[name]
+        element = re.fullmatch(r"sequence<(\w+/\w+)>", kind)
+        if isinstance(value, dict):
+            _fill(getattr(msg, name), value)
+        elif element:
+            items = []
+            for item in value:
+                items.append(_message_class(element.group(1))())
+                _fill(items[-1], item)
+            setattr(msg, name, items)
+        elif "double" in kind or "float" in kind:
+            setattr(msg, name, [float(x) for x in value] if isinstance(value, list)
+                    else float(value))
+        else:
+            setattr(msg, name, value)
+
+
+def readme_topic_pub():
+    """The README's ``ros2 topic pub`` example as the CLI reads it: (topic, QoS, message).
+    Its QoS starts from what ``ros2 topic pub`` offers by default (reliable, volatile) and
+    takes the example's --qos-* options; any option this does not know fails the test."""
+    text = README.read_text()
+    start = text.index("ros2 topic pub ")
+    args = shlex.split(text[start:text.index("```", start)].replace("\\\n", ""))
+    assert args[:3] == ["ros2", "topic", "pub"], args
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+    positional, options = [], iter(args[3:])
+    for arg in options:
+        if arg in ("--once", "-1"):
+            continue
+        if arg == "--qos-durability":
+            qos.durability = DurabilityPolicy.get_from_short_key(next(options))
+        elif arg == "--qos-reliability":
+            qos.reliability = ReliabilityPolicy.get_from_short_key(next(options))
+        else:
+            assert not arg.startswith("-"), f"an option the test does not know: {arg}"
+            positional.append(arg)
+    topic, kind, values = positional
+    msg = _message_class(kind)()
+    _fill(msg, yaml.safe_load(values))
+    return topic, qos, msg
+
+
+@pytest.mark.timeout(150)
 def test_b7_the_readme_ros2_run_recipe_starts_the_arm_where_the_scenario_starts(
         launch, probe, robot):
-    # as written in the README: each node with --params-file config/gains.yaml, nothing else
+    # as written in the README: each node with --params-file config/gains.yaml, the planner's
+    # and the controller's clocks on /clock (-p use_sim_time:=true)
     references = probe.record(contract.REFERENCE.name, JointState)
     states = probe.record(contract.JOINT_STATES.name, JointState)
-    planner = launch("planner", params_file=GAINS)
-    controller = launch("controller", params_file=GAINS)
+    planner = launch("planner", params_file=GAINS, parameters={"use_sim_time": True})
+    controller = launch("controller", params_file=GAINS, parameters={"use_sim_time": True})
     simulator = launch("simulator", params_file=GAINS)
     assert probe.spin_until(lambda: "trajectory accepted" in log_text(controller),
                             START_TIMEOUT), controller.log_tail()
@@ -293,6 +302,26 @@ def test_b7_the_readme_ros2_run_recipe_starts_the_arm_where_the_scenario_starts(
     error = max(np.abs(np.array(r.position) - np.array(by_stamp[stamp_ns(r)].position)).max()
                 for r in references if stamp_ns(r) in by_stamp)
     assert error < math.radians(0.5), error  # CTC on pick_place: well under a degree
+    # the README's `ros2 topic pub` example, as written: to the step target in 3 s, at rest
+    topic, qos, msg = readme_topic_pub()
+    assert topic == contract.TRAJECTORY.name
+    pub = probe.publisher(topic, type(msg), qos)
+    assert probe.spin_until(lambda: probe.matched(topic), START_TIMEOUT)  # as --once waits
+    pub.publish(msg)
+    accepted = re.compile(r"trajectory accepted: 1 point over 3 s from sim time (\d+\.\d+) s")
+    assert probe.spin_until(lambda: accepted.findall(log_text(controller)), 10.0), \
+        controller.log_tail()
+    start = float(accepted.findall(log_text(controller))[-1])
+    assert start > 1.0  # the current sim time, not 0
+    settled_ns = int((start + 3.5) * 1e9)
+    assert probe.spin_until(lambda: stamp_ns(states[-1]) >= settled_ns, START_TIMEOUT)
+    final = states[-1]
+    np.testing.assert_allclose(final.position, msg.points[0].positions, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(final.velocity, 0.0, atol=1e-5)
+    # the README says: the step scenario's target (to its 4 decimals)
+    from arm_planner.scenario import load_scenario
+    np.testing.assert_allclose(msg.points[0].positions,
+                               load_scenario("step", robot).target, atol=1e-4)
     for proc in (simulator, controller, planner):
         proc.signal(signal.SIGINT)
         assert_clean_exit(proc)
