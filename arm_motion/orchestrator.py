@@ -217,7 +217,8 @@ def prepare(options: RunOptions) -> Prepared:
     from arm_planner.scenario import load_scenario, resolve
 
     source = gains_path(options.gains)
-    parameters, notes = run_parameters(options, load_gains(options.gains), str(source))
+    given = load_gains(options.gains, _joints(options, source))
+    parameters, notes = run_parameters(options, given, str(source))
     planner = parameters[contract.PLANNER]
     sim = parameters[contract.SIMULATOR]
     ctl = parameters[contract.CONTROLLER]
@@ -268,6 +269,23 @@ def prepare(options: RunOptions) -> Prepared:
     parameters[RECORDER].update(output=str(out_dir / "bag"),
                                 robot_description_file=sim["robot_description_file"])
     return Prepared(options, settings, scenario, plan, parameters, out_dir, notes)
+
+
+def _joints(options: RunOptions, source: Path) -> int | None:
+    """The controller model's joint count, for the per-joint lists of the parameter file
+    (its errors then say how many are expected); None when that model cannot be read yet
+    (the full check of the file and of the robot says why)."""
+    try:
+        file = read_yaml(source)[contract.CONTROLLER]["ros__parameters"].get(
+            "robot_description_file") or ""
+    except (TypeError, KeyError, AttributeError, ValueError):
+        file = ""
+    value = options.controller_robot or (file if isinstance(file, str) and file else
+                                         options.robot) or ""
+    try:
+        return Robot.from_yaml(resolve_config_path(value, "robot.yaml")).n
+    except (ValueError, OSError):
+        return None
 
 
 def _file(value: str, where: str) -> Path:

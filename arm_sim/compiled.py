@@ -254,8 +254,10 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
     (K, n)); ``delay`` 1 applies each command one period late, ``continuous`` re-evaluates
     the law at every RK4 stage.
 
-    Returns an Outcome; q, qd then hold the state the Plant would be left in (a refused step
-    is not taken; with ``freeze`` it leaves the arm at rest where it was).
+    Returns the fields of an Outcome as a plain tuple (boxing a named tuple runs Python code,
+    where a pending Ctrl-C raised inside numba's boxing and crashed the process); q, qd then
+    hold the state the Plant would be left in (a refused step is not taken; with ``freeze`` it
+    leaves the arm at rest where it was).
     """
     n = q.shape[0]
     steps = times.shape[0] - 1
@@ -349,7 +351,7 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
         else:
             for j in range(n):
                 if not np.isfinite(applied[j]):
-                    return Outcome(k, _BAD_COMMAND, j, applied[j], 0.0, 0, frozen)
+                    return (k, _BAD_COMMAND, j, applied[j], 0.0, 0, frozen)
             for j in range(n):
                 tau[j] = _clip(applied[j], plant_limits[j])
                 if disturbed:
@@ -375,14 +377,14 @@ def _loop(plant, controller, delay, continuous, times, q, qd, rows):
             if refused == 0:
                 status, joint, bad_q, bad_qd, refused = fault, at, q_new[at], qd_new[at], k + 1
             if not freeze:
-                return Outcome(k + 1, status, joint, bad_q, bad_qd, refused, frozen)
+                return (k + 1, status, joint, bad_q, bad_qd, refused, frozen)
             frozen += 1
             out_applied[k] = 0.0  # a frozen period applies nothing, and leaves the arm at rest
             qd[:] = 0.0
             continue
         q[:] = q_new
         qd[:] = qd_new
-    return Outcome(steps, status, joint, bad_q, bad_qd, refused, frozen)
+    return (steps, status, joint, bad_q, bad_qd, refused, frozen)
 
 
 def _wrench(wrench) -> "Wrench":
@@ -446,8 +448,8 @@ def run_loop(plant, controller, steps: int, *, command_delay: int = 0, hold: str
     rows = Rows(*(np.empty((steps, n)) for _ in Rows._fields))
     q = np.array(plant.q, dtype=float)
     qd = np.array(plant.qd, dtype=float)
-    outcome = _loop(compiled_plant, compiled_controller, int(command_delay), hold == "continuous",
-                    times, q, qd, rows)
+    outcome = Outcome(*_loop(compiled_plant, compiled_controller, int(command_delay),
+                             hold == "continuous", times, q, qd, rows))
     done, status, joint = outcome.steps, outcome.status, outcome.joint
     disturbance.torques(times[:done])  # the draws the run used, as the Python loop makes them
     names = plant.robot.joint_names
