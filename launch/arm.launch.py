@@ -57,14 +57,17 @@ def _nodes(context):
                            "use_sim_time": True},
         "arm_simulator": {"mode": mode, "scenario_file": scenario, "duration": duration,
                           "use_sim_time": False}})
+    loop, others = cpu_prefixes()
     simulator = Node(package=PACKAGE, executable="simulator", name="arm_simulator",
                      output="screen", parameters=[params_file, overrides["arm_simulator"]],
-                     additional_env=env)
+                     additional_env=env, prefix=loop)
     actions = [
         Node(package=PACKAGE, executable="planner", name="arm_planner", output="screen",
-             parameters=[params_file, overrides["arm_planner"]], additional_env=env),
+             parameters=[params_file, overrides["arm_planner"]], additional_env=env,
+             prefix=others),
         Node(package=PACKAGE, executable="controller", name="arm_controller", output="screen",
-             parameters=[params_file, overrides["arm_controller"]], additional_env=env),
+             parameters=[params_file, overrides["arm_controller"]], additional_env=env,
+             prefix=loop),
         simulator,
     ]
     # the run ends with the simulator, whatever ended it (its duration, a failure, a signal):
@@ -72,6 +75,20 @@ def _nodes(context):
     actions.append(RegisterEventHandler(OnProcessExit(target_action=simulator,
                                                       on_exit=simulator_ended)))
     return actions
+
+
+def cpu_prefixes() -> tuple[str | None, str | None]:
+    """(the simulator's and controller's prefix, the planner's): the closed loop's two
+    processes on one CPU, the last this launch may use, the planner on the others, as
+    ``arm-motion run`` places them (arm_motion.processes.share_one_cpu). The lockstep loop is a
+    ping-pong: on one CPU each process hands the CPU to the other as it blocks, instead of
+    waking an idle one (lockstep ran at 390-746 steps/s under ros2 launch without it, 3,078
+    under arm-motion run with it). None, None on one CPU or without taskset."""
+    import shutil
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2 or shutil.which("taskset") is None:
+        return None, None
+    return f"taskset -c {cpus[-1]}", "taskset -c " + ",".join(str(c) for c in cpus[:-1])
 
 
 def simulator_ended(event, _context):

@@ -57,7 +57,8 @@ def _stand_ins():
             self.executable = executable
             created["nodes"].append({"executable": executable, "package": package, "name": name,
                                      "parameters": parameters, "output": output,
-                                     "additional_env": kwargs.get("additional_env")})
+                                     "additional_env": kwargs.get("additional_env"),
+                                     "prefix": kwargs.get("prefix")})
 
     class RegisterEventHandler:
         def __init__(self, event_handler, **kwargs):
@@ -219,6 +220,23 @@ def test_the_nodes_clocks_follow_the_simulators_clock(monkeypatch):
     assert {key: nodes[key]["parameters"][1]["use_sim_time"]
             for key in ("planner", "controller", "simulator")} == {
         "planner": True, "controller": True, "simulator": False}
+
+
+def test_the_loop_shares_one_cpu_as_under_arm_motion_run(monkeypatch):
+    """The simulator and the controller on one CPU (the last), the planner on the others:
+    the placement arm-motion run gives them (lockstep 390-746 steps/s under ros2 launch
+    without it, 3,078 with it)."""
+    import os
+    import shutil
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2 or shutil.which("taskset") is None:
+        pytest.skip("one CPU or no taskset: nothing to share")
+    _, nodes = _launch(monkeypatch, {"scenario": "step"})
+    assert nodes["simulator"]["prefix"] == nodes["controller"]["prefix"] == \
+        f"taskset -c {cpus[-1]}"
+    assert nodes["planner"]["prefix"] == "taskset -c " + ",".join(map(str, cpus[:-1]))
+    from arm_motion.processes import loop_cpu
+    assert loop_cpu() == cpus[-1]  # the CPU arm-motion run gives the loop
 
 
 def test_a_scenario_path_is_kept(monkeypatch, tmp_path):
