@@ -254,7 +254,8 @@ def readme_topic_pub():
     Its QoS starts from what ``ros2 topic pub`` offers by default (reliable, volatile) and
     takes the example's --qos-* options; any option this does not know fails the test."""
     text = README.read_text()
-    start = text.index("ros2 topic pub ")
+    # the example of "On a ROS 2 Jazzy install" that sends the arm to the step's target
+    start = text.index("ros2 topic pub ", text.index("With the three nodes running as above"))
     args = shlex.split(text[start:text.index("```", start)].replace("\\\n", ""))
     assert args[:3] == ["ros2", "topic", "pub"], args
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -262,6 +263,9 @@ def readme_topic_pub():
     positional, options = [], iter(args[3:])
     for arg in options:
         if arg in ("--once", "-1"):
+            continue
+        if arg in ("-w", "--wait-matching-subscriptions"):  # how many readers to wait for
+            assert int(next(options)) >= 1
             continue
         if arg == "--qos-durability":
             qos.durability = DurabilityPolicy.get_from_short_key(next(options))
