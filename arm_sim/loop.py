@@ -1,6 +1,6 @@
 """The simulator's loop policy, ROS-free: what one control period does with the command that
-answered the current state, or with none when it did not come in time (``SteppingPolicy``),
-and when each period begins and which command it gets (the pacers: ``LockstepPacer``,
+answered the current state, or with none when it did not come in time, and with a step the
+plant refuses (``SteppingPolicy``), and when each period begins and which command it gets (the pacers: ``LockstepPacer``,
 ``RealtimePacer``), with what is counted (``RunStats``) and said about it.
 
 The simulator node (commands over DDS) and the in-process runner (``arm_loop.run``,
