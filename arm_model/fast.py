@@ -658,6 +658,24 @@ def unpack(params):
                  trig=trig)
 
 
+@kernel
+def cholesky_into(a, m, low):
+    """L L^T = a[:m, :m] (symmetric positive definite) into low's lower triangle (low may be
+    a itself: each entry is read before it is written). ValueError when not positive
+    definite. The factor of forward dynamics and of the end stops' impulse."""
+    for i in range(m):
+        for j in range(i + 1):
+            acc = a[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    raise ValueError("inertia matrix is not positive definite")
+                low[i, i] = np.sqrt(acc)
+            else:
+                low[i, j] = acc / low[j, j]
+
+
 @njit(cache=True)
 def forward_dynamics_into(model, q, qd, tau, wrench, data, out):
     """qdd = B^-1 (tau - N) by Cholesky into ``out`` (n,) rad/s^2 (paper eq. 32), from the
@@ -676,17 +694,7 @@ def forward_dynamics_into(model, q, qd, tau, wrench, data, out):
     for i in range(n):
         rhs[i] = tau[i] - bias[i]
     # Cholesky B = L L^T, then two triangular solves
-    for i in range(n):
-        for j in range(i + 1):
-            acc = b[i, j]
-            for k in range(j):
-                acc -= low[i, k] * low[j, k]
-            if i == j:
-                if acc <= 0.0:
-                    raise ValueError("inertia matrix is not positive definite")
-                low[i, i] = np.sqrt(acc)
-            else:
-                low[i, j] = acc / low[j, j]
+    cholesky_into(b, n, low)
     for i in range(n):
         acc = rhs[i]
         for k in range(i):

@@ -48,22 +48,6 @@ def make_scratch(n):
                        np.zeros(n, dtype=np.int64))
 
 
-@njit(cache=True)
-def _cholesky(a, m, low):
-    """L L^T = a[:m, :m] (symmetric positive definite) into low's lower triangle."""
-    for i in range(m):
-        for j in range(i + 1):
-            acc = a[i, j]
-            for k in range(j):
-                acc -= low[i, k] * low[j, k]
-            if i == j:
-                if acc <= 0.0:
-                    raise ValueError("inertia matrix is not positive definite")
-                low[i, i] = np.sqrt(acc)
-            else:
-                low[i, j] = acc / low[j, j]
-
-
 @kernel
 def _inertia_at(model, q, data):
     """Poses (data.poses) and B(q) (data.inertia_matrix) at q."""
@@ -138,7 +122,7 @@ def end_stops_into(model, lower, upper, q, qd, data, scratch, hit):
     _inertia_at(model, q, data)
     b, low = data.inertia_matrix, data.cholesky
     if m > 0:
-        _cholesky(b, n, low)
+        fast.cholesky_into(b, n, low)
         columns, system, impulse = scratch.columns, scratch.system, scratch.impulse
         for c in range(m):  # B x = e_a by the two triangular solves
             a = active[c]
@@ -155,7 +139,7 @@ def end_stops_into(model, lower, upper, q, qd, data, scratch, hit):
         for r in range(m):
             for c in range(m):
                 system[r, c] = columns[active[r], c]
-        _cholesky(system, m, system)  # in place: (B^-1)_AA lambda = qd_A by its factor
+        fast.cholesky_into(system, m, system)  # in place: (B^-1)_AA lambda = qd_A by its factor
         for i in range(m):
             acc = qd[active[i]]
             for k in range(i):
