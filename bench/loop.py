@@ -128,10 +128,21 @@ def sim_time_ab(tmp: Path, rounds: int, seconds: float) -> None:
           f"  ratio {statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f})")
 
 
+def _spin(context, node, seconds: float) -> int:
+    """Serve ``node`` for ``seconds`` of wall time, then shut its context down; exit code 0."""
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    context.try_shutdown()
+    return 0
+
+
 def _clock_reader(seconds: float) -> int:
     """Child process of --sim-time-ab: read /clock as the recorder does, for ``seconds``."""
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rosgraph_msgs.msg import Clock
 
     from arm_ros import contract
@@ -141,13 +152,7 @@ def _clock_reader(seconds: float) -> int:
     node = rclpy.create_node("bench_clock_reader", context=context)
     node.create_subscription(Clock, contract.CLOCK_TOPIC.name, lambda _m: None,
                              reader_qos(contract.CLOCK_TOPIC.qos))
-    executor = EventsExecutor(context=context)
-    executor.add_node(node)
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.05)
-    context.try_shutdown()
-    return 0
+    return _spin(context, node, seconds)
 
 
 def lockstep_dds(tmp: Path, seconds: float) -> None:
@@ -231,7 +236,6 @@ def realtime_dds(tmp: Path, seconds: float) -> None:
 def _pong(seconds: float) -> int:
     """Child process of the baseline: answer every JointState on /bench_ping at once."""
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -244,13 +248,7 @@ def _pong(seconds: float) -> int:
     pub = node.create_publisher(Float64MultiArray, "/bench_pong", qos)
     reply = Float64MultiArray(data=[0.0] * 6)
     node.create_subscription(JointState, "/bench_ping", lambda _m: pub.publish(reply), qos)
-    executor = EventsExecutor(context=context)
-    executor.add_node(node)
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.05)
-    context.try_shutdown()
-    return 0
+    return _spin(context, node, seconds)
 
 
 def ping_pong(tmp: Path, one_cpu: bool, rounds: int = 3000,
